@@ -171,8 +171,8 @@ def _run_dumbbells(scene: Scene, bm, out: Path | None, timings: dict):
     scene (force-free U and torque) or a rotating-spheroid scene (torque).
 
     Observables: the Newtonian U0 (helix), N0 of the same mesh, and the quasi-steady means
-    and batch-means standard errors of U, N, U/U0, N/N0 over the second half of
-    the run (the window is recorded).
+    and standard errors (autocorrelation-time based) of U, N, U/U0, N/N0 over the second half of
+    the run (the window is recorded; ``unreliable_errors`` lists those with < 30 effective samples).
     """
     from .polymer.coupled import PolymerParams, prepare_helix, prepare_spheroid, run_coupled
     from .scene import TimeSpec
@@ -222,7 +222,13 @@ def _run_dumbbells(scene: Scene, bm, out: Path | None, timings: dict):
         if key in qs:
             obs[name] = qs[key]["mean"]
             obs[name + "_se"] = qs[key]["se"]
+            if not qs[key]["reliable"]:
+                obs.setdefault("unreliable_errors", []).append(name)
     obs["averaging_window"] = qs["window"]
+    if obs.get("unreliable_errors"):
+        logger.warning("fewer than 30 independent samples in the averaging window for %s (n_eff from the "
+                       "autocorrelation time): the standard errors are underestimates, run longer",
+                       ", ".join(obs["unreliable_errors"]))
     # the fields written to VTU are the Newtonian held-rotation solution of this mesh
     problem, solver = setup.problem, setup.solver
     u, p = problem.expand(solver.solve(problem.rhs(body_velocity=setup.body_velocity)))

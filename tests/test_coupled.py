@@ -118,12 +118,29 @@ def test_restart_is_bit_identical(helix, tmp_path, model):
     first = run_coupled(None, _params(t_end=0.06, **kw), progress=False, setup=helix, checkpoint=ck)
     assert read_checkpoint(ck)["step"] == 3 and first.state["step"] == 3
     rest = run_coupled(None, _params(t_end=0.12, **kw), progress=False, setup=helix, restart=ck)
-    for k in ("rc", "Q", "Q_eq", "cells"):
+    for k in ("rc", "Q", "Q_eq", "rc_eq", "cells"):
         assert np.array_equal(full.state[k], rest.state[k]), k
     for k, v in full.series.items():
         assert np.array_equal(v, rest.series[k]), k
     if model == "fene":  # the corrector keeps |Q| < Q_m
         assert np.all(np.einsum("ij,ij->i", full.state["Q"], full.state["Q"]) < 40.0)
+
+
+def test_equilibrium_ensemble_does_not_feel_the_flow(helix):
+    # The control variate is unbiased because the equilibrium ensemble's law is independent of the
+    # flow (module doc of fem_flag.polymer.coupled): with the same seed its trajectory must be
+    # bit-identical whatever the coupling strength, the body's rotation rate and the frame drift,
+    # while the main ensemble's is not.
+    import dataclasses
+
+    faster = dataclasses.replace(helix, body_velocity=2.0 * helix.body_velocity, drift=np.zeros(3))
+    runs = [run_coupled(None, _params(gamma=g, control_variate=True, dumbbells=1500), progress=False, setup=st)
+            for g, st in ((0.0, helix), (0.5, helix), (0.05, faster))]
+    for r in runs[1:]:
+        for k in ("rc_eq", "Q_eq"):
+            assert np.array_equal(runs[0].state[k], r.state[k]), k
+        assert not np.array_equal(runs[0].state["Q"], r.state["Q"])
+        assert not np.array_equal(runs[0].state["rc"], r.state["rc"])
 
 
 def test_blow_up_has_a_named_reason_and_keeps_the_checkpoint(helix, tmp_path):
@@ -258,12 +275,41 @@ def test_spheroid_small_polymers_recover_one_plus_gamma(tmp_path):
     # the torque of a body rotating about its axis is then that of viscosity η_s + η_p, i.e.
     # N/N0 = 1 + γ, less the fluid outside the seeded cylinder r < 2.4 (a concentric-layer
     # estimate for the rotlet flow gives −0.1 %) and the Euler–Maruyama bias O(dt/λ)·γ ≈ 0.003.
-    # Tolerance: 3 standard errors + 0.004.  (Measured 1.0499 ± 0.0031.)
+    # Tolerance: 3 standard errors + 0.004.  The control-variate estimate must meet the same
+    # bound and agree with the raw one within 3 combined standard errors (the earlier design, with
+    # the equilibrium connectors at the main ensemble's mid-points, gave 1.0317 ± 0.0009: biased).
     from fem_flag import run
 
     scene = scene_from_dict({**SPHEROID, "mesh": {"h_body": 0.08, "h_far": 1.5},
                              "polymer": {"model": "hookean", "De": 0.1, "Gd": 0.05, "gamma": 0.05,
-                                         "dumbbells": 50000, "seed": 2},
+                                         "dumbbells": 50000, "seed": 2, "control_variate": True},
                              "time": {"dt": 0.005, "t_end": 1.0}})
     o = run(scene, cache_dir=tmp_path).observables
     assert abs(o["N_over_N0"] - 1.05) < 3 * o["N_over_N0_se"] + 0.004, o
+    assert abs(o["N_over_N0_cv"] - 1.05) < 3 * o["N_over_N0_cv_se"] + 0.004, o
+    assert abs(o["N_over_N0_cv"] - o["N_over_N0"]) < 3 * math.hypot(o["N_over_N0_se"], o["N_over_N0_cv_se"]), o
+
+
+def test_error_bars_account_for_autocorrelation():
+    # AR(1) x_k = a x_{k-1} + e_k has τ_int = (1 + a)/(1 − a) = 19 for a = 0.9.  The reported se
+    # must cover the spread of the means of independent series: over 200 series of 4000 samples the
+    # ratio mean(se)/std(means) lies within ±15 % of 1 (the std of 200 samples is known to ~5 %, and
+    # Sokal's window truncates τ at M ≈ 5τ: a few % low).  A series of 5 τ_int is flagged
+    # unreliable (fixed seed; the estimated n_eff exceeds 30 in ~5 % of such series).
+    from fem_flag.polymer.coupled import autocorrelation_time, mean_and_error
+
+    rng = np.random.default_rng(3)
+    a, n, reps = 0.9, 4000, 200
+    e = rng.standard_normal((reps, n))
+    x = np.empty_like(e)
+    x[:, 0] = e[:, 0] / math.sqrt(1 - a * a)
+    for k in range(1, n):
+        x[:, k] = a * x[:, k - 1] + e[:, k]
+    res = [mean_and_error(xi) for xi in x]
+    ratio = np.mean([r["se"] for r in res]) / np.std([r["mean"] for r in res], ddof=1)
+    assert 0.85 < ratio < 1.15, ratio
+    assert abs(np.median([r["tau_int"] for r in res]) - 19.0) < 3.0
+    assert all(r["reliable"] for r in res)
+    short = mean_and_error(x[0, :100])  # 5 τ_int: flagged
+    assert not short["reliable"]
+    assert autocorrelation_time(rng.standard_normal(5000)) < 1.2

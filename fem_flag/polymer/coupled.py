@@ -76,12 +76,23 @@ Time step (order of operations in :meth:`CoupledEngine.step`)
 
 Control variate (``control_variate=True``)
 -----------------------------------------
-A parallel equilibrium ensemble of connectors Q̂_eq, started equal to Q̂ and driven by the same ξ_Q
-with V̂ = 0 (no flow) and the same scheme, placed at the main ensemble's mid-points.  Its loads are
-never applied to the flow (no coupling); they are spread and solved separately (one more
-back-solve per step, no body velocity) giving U_eq, N_eq.  Their expectation vanishes: an
-isotropic equilibrium stress n k_BT δ gives a gradient force density, which only makes pressure.
-Reported U_cv = U − U_eq, N_cv = N − N_eq; the main trajectory is identical with or without it.
+A parallel equilibrium ensemble (rc_eq, Q̂_eq), started equal to the main one and driven by the
+same ξ (all six columns) with no flow: V̂ = 0 and no advection of the mid-points, the same scheme
+and the same bounce-back/reflection.  Its loads are never applied to the flow (no coupling);
+they are spread and solved separately (one more locate, spread and back-solve per step, no body
+velocity) giving U_eq, N_eq.  Reported U_cv = U − U_eq, N_cv = N − N_eq; the main trajectory is
+identical with or without it.
+
+Why its expectation is zero: the law of the equilibrium ensemble does not depend on the flow, so
+it has every symmetry of the body, the box and the seeding cylinder — the mirror z → −z for the
+spheroid, the two-fold (dyad) axis ŷ through the helix centreline, (x, y, z) → (−x, y, −z), for
+the helix.  Both maps reverse the x-rotation (and the x-translation), so E[N_eq] = −E[N_eq] = 0
+and E[U_eq] = 0, up to the mesh, which is not exactly symmetric.  An earlier design placed Q̂_eq
+at the *main* ensemble's mid-points: bounce-back makes those positions depend on Q̂ ≈ Q̂_eq and
+on the flow, which tilts the law of Q̂_eq near the body and biased N_cv by −35 % of the polymer
+contribution (rotating spheroid, De = 0.1).  The price of the fix is correlation: a main
+dumbbell drifts away from its equilibrium twin with the flow, which matters only where the
+observable's sensitivity varies along the streamlines (little for the axisymmetric spheroid).
 
 Random numbers: one numpy Generator per run (PCG64 seeded with ``seed``), drawn in numpy; all
 kernels are element-wise, spreading is deterministic, so results do not depend on the numba thread
@@ -117,6 +128,8 @@ __all__ = [
     "couette_setup",
     "run_coupled",
     "batch_means",
+    "autocorrelation_time",
+    "mean_and_error",
 ]
 
 
@@ -220,7 +233,6 @@ class CoupledSetup:
     period: float | None = None
     newtonian: dict = field(default_factory=dict)
     info: dict = field(default_factory=dict)
-    cv_boundary: Callable | None = None
 
 
 def helix_candidates(points: np.ndarray, R: float, rf: float, alpha: float) -> np.ndarray:
@@ -322,9 +334,6 @@ def prepare_helix(scene, body_mesh=None, cache_dir=None, solver_kind: str | None
             out[cand], _ = bounce_helix(out[cand], rf, alpha, R)
         return reflect_lateral(out, (ylo, zlo), (yhi, zhi))
 
-    def cv_boundary(beads):
-        return reflect_lateral(beads, (ylo, zlo), (yhi, zhi))
-
     sample = _cylinder_sampler(xlo, Lx, region_radius, lambda x: bounce_helix(x, rf, alpha, R)[1], 1.2)
 
     t0 = time.perf_counter()
@@ -340,7 +349,6 @@ def prepare_helix(scene, body_mesh=None, cache_dir=None, solver_kind: str | None
         newtonian={"U0": newt["U"], "N0": newt["torque"]},
         info={"cells": int(bm.mesh.t.shape[1]), "velocity_dofs": int(3 * problem.n_free),
               "region_radius": region_radius, "solver": dict(solver.info), "timings": timings},
-        cv_boundary=cv_boundary,
     )
 
 
@@ -377,9 +385,6 @@ def prepare_spheroid(scene, body_mesh=None, cache_dir=None, solver_kind: str | N
         out, _ = bounce_spheroid(np.array(beads, dtype=np.float64, copy=True), a_minor, b_major)
         return reflect_lateral(out, (ylo, zlo), (yhi, zhi))
 
-    def cv_boundary(beads):
-        return reflect_lateral(beads, (ylo, zlo), (yhi, zhi))
-
     sample = _cylinder_sampler(xlo, Lx, region_radius, lambda x: bounce_spheroid(x, a_minor, b_major)[1], 1.3)
 
     t0 = time.perf_counter()
@@ -393,7 +398,6 @@ def prepare_spheroid(scene, body_mesh=None, cache_dir=None, solver_kind: str | N
         newtonian={"N0": N0},
         info={"cells": int(bm.mesh.t.shape[1]), "velocity_dofs": int(3 * problem.n_free),
               "region_radius": region_radius, "solver": dict(solver.info), "timings": timings},
-        cv_boundary=cv_boundary,
     )
 
 
@@ -461,7 +465,7 @@ def couette_setup(Lx: float = 1.0, Lz: float = 1.0, n: tuple = (2, 4, 2), y_node
         problem=problem, solver=solver, evaluator=ev, volume=area * (seed_y[1] - seed_y[0]), sample=sample,
         boundary=boundary, observe=observe, wall_velocity=wall, xmin=0.0, period=Lx,
         newtonian={"wall_shear": observe(u0, p0, None, None)["wall_shear"]},
-        info={"cells": int(m.t.shape[1])}, cv_boundary=boundary,
+        info={"cells": int(m.t.shape[1])},
     )
 
 
@@ -476,6 +480,7 @@ class CoupledState:
     Q_eq: np.ndarray | None = None
     cells_eq: np.ndarray | None = None
     step: int = 0
+    rc_eq: np.ndarray | None = None
 
 
 class CoupledEngine:
@@ -520,6 +525,7 @@ class CoupledEngine:
             self.diagnostics["fene_clips"] += int(KC.clip_fene(Q, self.b, 1.0 - 1e-9))
         state = CoupledState(rc=rc, Q=Q, cells=np.full(2 * p.dumbbells, -1, dtype=np.int64))
         if p.control_variate:
+            state.rc_eq = rc.copy()
             state.Q_eq = Q.copy()
             state.cells_eq = np.full(2 * p.dumbbells, -1, dtype=np.int64)
         return state
@@ -562,6 +568,49 @@ class CoupledEngine:
         self.timings["evaluate"] += time.perf_counter() - t0
         return V, vbar
 
+    # --- control variate (module doc) ----------------------------------------------------------
+    def _equilibrium_observe(self, state: CoupledState) -> dict:
+        """Observables ``<key>_eq`` of the uncoupled equilibrium ensemble's loads alone (no body
+        velocity, no wall velocity)."""
+        t0 = time.perf_counter()
+        KC.beads_from(state.rc_eq, state.Q_eq, self.s, self._beads)
+        loc = self.setup.evaluator.locate(self._beads, cells_hint=state.cells_eq)
+        if np.any(loc.cells < 0):
+            raise PolymerBlowUp(state.step, "equilibrium-ensemble beads outside the mesh")
+        state.cells_eq = loc.cells
+        KD.spring_forces(state.Q_eq, self.b, self._F)
+        KC.bead_loads(self._F, self.c, self._loads)
+        load = self.setup.evaluator.spread(self._loads, located=loc, n_dofs=self.n_u, basis_kind="P2")
+        self.timings["control_variate"] += time.perf_counter() - t0
+        u, p = self.solve(load, with_body=False)
+        t0 = time.perf_counter()
+        obs = (self.setup.cv_observe or self.setup.observe)(u, p, load, None)
+        self.timings["control_variate"] += time.perf_counter() - t0
+        return {k + "_eq": v for k, v in obs.items()}
+
+    def _equilibrium_advance(self, state: CoupledState, xi: np.ndarray) -> None:
+        """The main step's scheme with V̂ = 0 and no advection, the same ξ, then the same
+        boundaries (bounce-back, reflection, x wrap)."""
+        t0 = time.perf_counter()
+        p = self.params
+        Z = np.zeros_like(state.Q_eq)
+        Qn = np.empty_like(state.Q_eq)
+        if p.model == "fene":
+            Qn[:] = state.Q_eq
+            KD.fene_corrector(Qn, Z, Z, self.dtau, self.b, xi, self.sqrt_dtau)
+        elif p.iterations == 1:
+            KC.hookean_predictor(state.Q_eq, Z, self.dtau, xi, self.sqrt_dtau, Qn)
+        else:
+            KC.hookean_corrector(state.Q_eq, Z, Z, self.dtau, xi, self.sqrt_dtau, Qn)
+        rcn = np.empty_like(state.rc_eq)
+        KC.centre_predictor(state.rc_eq, Z, self.dt, xi, self.sc, rcn)
+        KC.beads_from(rcn, Qn, self.s, self._beads)
+        beads = self.setup.boundary(self._beads)
+        KC.from_beads(beads, self.s, self.setup.xmin, self.period or 0.0, state.rc_eq, state.Q_eq)
+        if p.model == "fene":
+            KC.clip_fene(state.Q_eq, self.b, 1.0 - 1e-9)
+        self.timings["control_variate"] += time.perf_counter() - t0
+
     # --- one step ------------------------------------------------------------------------------
     def step(self, state: CoupledState, rng: np.random.Generator) -> dict:
         """Advance ``state`` in place by dt; return the observables at the start of the step."""
@@ -576,20 +625,7 @@ class CoupledEngine:
         obs = self.setup.observe(u, pres, load, (state, self))
         self.timings["observe"] += time.perf_counter() - t0
         if p.control_variate:
-            t0 = time.perf_counter()
-            KC.beads_from(state.rc, state.Q_eq, self.s, self._beads)
-            beads_eq = self.setup.cv_boundary(self._beads)
-            loc_eq = self.setup.evaluator.locate(beads_eq, cells_hint=state.cells_eq)
-            KD.spring_forces(state.Q_eq, self.b, self._F)
-            KC.bead_loads(self._F, self.c, self._loads)
-            load_eq = self.setup.evaluator.spread(self._loads, located=loc_eq, n_dofs=self.n_u,
-                                                  basis_kind="P2", allow_outside=True)
-            u_eq, p_eq = self.solve(load_eq, with_body=False)
-            o_eq = (self.setup.cv_observe or self.setup.observe)(u_eq, p_eq, load_eq, None)
-            for k, v in o_eq.items():
-                obs[k + "_eq"] = v
-            state.cells_eq = loc_eq.cells
-            self.timings["control_variate"] += time.perf_counter() - t0
+            obs.update(self._equilibrium_observe(state))
 
         V0, vbar0 = self.velocities(u, loc)
         xi = rng.standard_normal((n, 6))
@@ -627,23 +663,8 @@ class CoupledEngine:
             Qp = Qn
             self.timings["integrate"] += time.perf_counter() - t0
 
-        # control-variate connectors: same scheme with V̂ = 0, same ξ_Q
         if p.control_variate:
-            t0 = time.perf_counter()
-            Z = np.zeros_like(state.Q)
-            if p.model == "fene":
-                Qs = np.empty_like(state.Q)
-                KD.fene_predictor(state.Q_eq, Z, self.dtau, self.b, xi, self.sqrt_dtau, Qs)
-                KD.fene_corrector(state.Q_eq, Z, Z, self.dtau, self.b, xi, self.sqrt_dtau)
-            elif p.iterations == 1:
-                Qs = np.empty_like(state.Q)
-                KC.hookean_predictor(state.Q_eq, Z, self.dtau, xi, self.sqrt_dtau, Qs)
-                state.Q_eq = Qs
-            else:
-                Qs = np.empty_like(state.Q)
-                KC.hookean_corrector(state.Q_eq, Z, Z, self.dtau, xi, self.sqrt_dtau, Qs)
-                state.Q_eq = Qs
-            self.timings["control_variate"] += time.perf_counter() - t0
+            self._equilibrium_advance(state, xi)
 
         t0 = time.perf_counter()
         bad = KC.bad_state(rcp, Qp, 0.0, self.b)
@@ -683,9 +704,52 @@ def _ball(Q, b):
 # ------------------------------------------------------------------------------------------------
 # Statistics
 # ------------------------------------------------------------------------------------------------
+def autocorrelation_time(x, c: float = 5.0) -> float:
+    """Integrated autocorrelation time τ_int (in samples) of a series, Sokal's automatic window:
+    τ(M) = 1 + 2 Σ_{k=1..M} ρ_k with the smallest M ≥ c τ(M).  τ_int = 1 for uncorrelated data,
+    and the variance of the mean of n samples is τ_int var(x)/n."""
+    x = np.asarray(x, dtype=float)
+    n = x.size
+    if n < 4 or not np.all(np.isfinite(x)):
+        return float("nan")
+    y = x - x.mean()
+    v = float(y @ y)
+    if v == 0.0:
+        return 1.0
+    f = np.fft.rfft(y, 2 * n)
+    acf = np.fft.irfft(f * np.conj(f))[:n] / v
+    tau = 1.0
+    for m in range(1, n):
+        tau += 2.0 * acf[m]
+        if m >= c * tau:
+            break
+    return float(max(tau, 1.0))
+
+
+def mean_and_error(x, min_eff: float = 30.0) -> dict:
+    """Mean of a correlated series with its standard error from the integrated autocorrelation
+    time: se = sqrt(τ_int var(x) / n).  ``n_eff = n/τ_int``; ``reliable`` is False when fewer than
+    ``min_eff`` effectively independent samples lie in the series (then the se, and τ_int
+    itself, are underestimates: run longer).  The estimate of τ_int is itself low on short series
+    (an AR(1) series of 5 τ_int gives n_eff ≈ 16 at the median), hence the margin of 30.
+
+    (Fixed-count batch means — ten batches over the window — are biased low when a batch is
+    shorter than the correlation time, which is of order λ_H for the torque: they were used here
+    before and underestimated the error several-fold.)"""
+    x = np.asarray(x, dtype=float)
+    if x.size < 4:
+        return {"mean": float(x.mean()) if x.size else float("nan"), "se": float("nan"),
+                "tau_int": float("nan"), "n_eff": 0.0, "reliable": False}
+    tau = autocorrelation_time(x)
+    se = math.sqrt(tau * float(x.var(ddof=1)) / x.size)
+    n_eff = x.size / tau
+    return {"mean": float(x.mean()), "se": se, "tau_int": tau, "n_eff": n_eff, "reliable": bool(n_eff >= min_eff)}
+
+
 def batch_means(x, n_batches: int = 10) -> tuple[float, float]:
-    """Mean and batch-means standard error of a correlated series (contiguous equal batches; the
-    first len(x) mod n_batches samples are dropped)."""
+    """Mean and batch-means standard error (contiguous equal batches; the first len(x) mod
+    n_batches samples are dropped).  Valid only when a batch spans several autocorrelation times;
+    :func:`mean_and_error` is what the runs report."""
     x = np.asarray(x, dtype=float)
     nb = min(n_batches, x.size)
     if nb < 2:
@@ -730,17 +794,18 @@ def _normalise(series: dict, newt: dict) -> dict:
     return out
 
 
-def quasi_steady(series: dict, window: float = 0.5, n_batches: int = 10) -> dict:
-    """Means and batch-means standard errors over the last ``window`` fraction of the series."""
+def quasi_steady(series: dict, window: float = 0.5) -> dict:
+    """Means and standard errors (:func:`mean_and_error`: autocorrelation-time based) over the last
+    ``window`` fraction of the series; each entry also carries τ_int (steps), n_eff and
+    ``reliable``."""
     t = np.asarray(series["t"])
     n0 = int(math.floor((1.0 - window) * t.size))
     out = {"window": [float(t[n0]) if t.size else float("nan"), float(t[-1]) if t.size else float("nan")],
-           "window_fraction": window, "n_batches": n_batches, "samples": int(t.size - n0)}
+           "window_fraction": window, "samples": int(t.size - n0), "error_method": "autocorrelation time (Sokal)"}
     for k, v in series.items():
         if k == "t":
             continue
-        m, se = batch_means(np.asarray(v)[n0:], n_batches)
-        out[k] = {"mean": m, "se": se}
+        out[k] = mean_and_error(np.asarray(v)[n0:])
     return out
 
 
@@ -787,7 +852,7 @@ def run_coupled(scene, params: PolymerParams, progress: bool = True, checkpoint=
         st = ck["state"]
         state = CoupledState(rc=np.ascontiguousarray(st["rc"]), Q=np.ascontiguousarray(st["Q"]),
                              cells=np.ascontiguousarray(st["cells"]), Q_eq=st.get("Q_eq"),
-                             cells_eq=st.get("cells_eq"), step=ck["step"])
+                             cells_eq=st.get("cells_eq"), rc_eq=st.get("rc_eq"), step=ck["step"])
         eng.diagnostics.update(ck["meta"].get("diagnostics", {}))
         rng = restore_generator(ck["rng_state"])
         series = {k: list(v) for k, v in ck["series"].items()}
@@ -802,7 +867,7 @@ def run_coupled(scene, params: PolymerParams, progress: bool = True, checkpoint=
         return write_checkpoint(
             checkpoint, step=state.step, t=state.step * params.dt,
             state={"rc": state.rc, "Q": state.Q, "cells": state.cells, "Q_eq": state.Q_eq,
-                   "cells_eq": state.cells_eq},
+                   "cells_eq": state.cells_eq, "rc_eq": state.rc_eq},
             series=series, rng_state=rng.bit_generator.state,
             meta={"params": meta, "diagnostics": eng.diagnostics})
 
@@ -845,7 +910,7 @@ def run_coupled(scene, params: PolymerParams, progress: bool = True, checkpoint=
         newtonian=dict(setup.newtonian),
         quasi_steady=quasi_steady(out_series) if out_series["t"].size else {},
         timings=timings,
-        state={"rc": state.rc, "Q": state.Q, "Q_eq": state.Q_eq, "cells": state.cells,
+        state={"rc": state.rc, "Q": state.Q, "Q_eq": state.Q_eq, "rc_eq": state.rc_eq, "cells": state.cells,
                "step": state.step, "t": state.step * params.dt},
         params=asdict(params),
         diagnostics=dict(eng.diagnostics),
