@@ -118,7 +118,7 @@ def test_restart_is_bit_identical(helix, tmp_path, model):
     first = run_coupled(None, _params(t_end=0.06, **kw), progress=False, setup=helix, checkpoint=ck)
     assert read_checkpoint(ck)["step"] == 3 and first.state["step"] == 3
     rest = run_coupled(None, _params(t_end=0.12, **kw), progress=False, setup=helix, restart=ck)
-    for k in ("rc", "Q", "Q_eq", "rc_eq", "cells"):
+    for k in ("rc", "Q", "Q_eq", "cells"):
         assert np.array_equal(full.state[k], rest.state[k]), k
     for k, v in full.series.items():
         assert np.array_equal(v, rest.series[k]), k
@@ -126,21 +126,19 @@ def test_restart_is_bit_identical(helix, tmp_path, model):
         assert np.all(np.einsum("ij,ij->i", full.state["Q"], full.state["Q"]) < 40.0)
 
 
-def test_equilibrium_ensemble_does_not_feel_the_flow(helix):
-    # The control variate is unbiased because the equilibrium ensemble's law is independent of the
-    # flow (module doc of fem_flag.polymer.coupled): with the same seed its trajectory must be
-    # bit-identical whatever the coupling strength, the body's rotation rate and the frame drift,
-    # while the main ensemble's is not.
-    import dataclasses
-
-    faster = dataclasses.replace(helix, body_velocity=2.0 * helix.body_velocity, drift=np.zeros(3))
-    runs = [run_coupled(None, _params(gamma=g, control_variate=True, dumbbells=1500), progress=False, setup=st)
-            for g, st in ((0.0, helix), (0.5, helix), (0.05, faster))]
-    for r in runs[1:]:
-        for k in ("rc_eq", "Q_eq"):
-            assert np.array_equal(runs[0].state[k], r.state[k]), k
-        assert not np.array_equal(runs[0].state["Q"], r.state["Q"])
-        assert not np.array_equal(runs[0].state["rc"], r.state["rc"])
+def test_control_variate_is_uncoupled_and_starts_as_the_polymer_part(helix):
+    # Its loads never reach the flow: the main trajectory is bit-identical with and without it.
+    # At t = 0 the twins are equal (Q_eq = Q) and the observables are linear in the load, so
+    # N_eq(0) = N(0) − N0 and U_eq(0) = U(0) − U0 (to round-off of the two solves).
+    off, on = (run_coupled(None, _params(control_variate=cv, dumbbells=1500), progress=False, setup=helix)
+               for cv in (False, True))
+    for k in ("rc", "Q", "cells"):
+        assert np.array_equal(off.state[k], on.state[k]), k
+    assert np.array_equal(off.series["torque"], on.series["torque"])
+    n0, u0 = helix.newtonian["N0"], helix.newtonian["U0"]
+    assert math.isclose(on.series["torque_eq"][0], on.series["torque"][0] - n0, rel_tol=1e-9, abs_tol=1e-12 * n0)
+    assert math.isclose(on.series["U_eq"][0], on.series["U"][0] - u0, rel_tol=1e-9, abs_tol=1e-12 * u0)
+    assert not np.array_equal(on.state["Q_eq"], on.state["Q"])
 
 
 def test_blow_up_has_a_named_reason_and_keeps_the_checkpoint(helix, tmp_path):
@@ -227,6 +225,43 @@ def test_dumbbell_scene_runs_through_the_runner(tmp_path):
         assert 0.95 * 500 <= count.sum() <= 500
         assert np.isfinite(f["trace"][()]).all()
     assert (tmp_path / "out" / "structure_trace.png").stat().st_size > 0
+    # the same snapshots projected onto the mesh: vertex fields in fields.vtu and a contour PNG
+    import meshio
+
+    vtu = meshio.read(tmp_path / "out" / "fields.vtu")
+    assert {"polymer_density", "tau_p", "tau_p_trace", "tau_p_n1"} <= set(vtu.point_data)
+    assert vtu.point_data["tau_p"].shape == (vtu.points.shape[0], 6)
+    assert d["polymer"]["mesh_structure"]["snapshots"] == 5
+    assert (tmp_path / "out" / "tau_p_trace.png").stat().st_size > 0
+
+
+def test_mesh_projection_conserves_the_ensemble_totals(helix):
+    # lumped-mass projection: Σ_a ∫φ_a · value_a reproduces the ensemble sums exactly (partition of
+    # unity, periodic twins merged): ∫ n/n_sim = N/n_sim = V and ∫ τ_p n_sim De = Σ (Q F − δ);
+    # round-off bound 1e-10 relative (sums of ~1e4 terms)
+    from fem_flag.polymer.stress import MeshStructure
+
+    rng = np.random.default_rng(4)
+    n = 8000
+    eng = CoupledEngine(helix, _params(dumbbells=n))
+    st = eng.initial_state(rng)
+    ms = MeshStructure(helix.problem, helix.evaluator, volume=helix.volume, n_dumbbells=n, De=1.0)
+    ms.add(st.rc, st.Q, 0.0)
+    ms.add(st.rc, st.Q, 0.1)
+    f = ms.fields()
+    mass = ms.mass
+    assert math.isclose(mass @ f["polymer_density"], helix.volume, rel_tol=1e-10)
+    QF = st.Q.T @ st.Q - n * np.eye(3)  # Hookean: F = Q
+    total = (mass @ f["tau_p"]) * ms.n_sim * 1.0
+    assert np.allclose(total[:3], np.diag(QF), rtol=1e-10, atol=1e-10 * n)
+    assert np.allclose(total[3:], [QF[0, 1], QF[0, 2], QF[1, 2]], rtol=1e-10, atol=1e-10 * n)
+    # periodic twins carry one value
+    P = helix.problem.Pp
+    twins = np.flatnonzero(np.asarray(P.sum(axis=0)).ravel() > 1)
+    assert twins.size > 0
+    for j in twins[:20]:
+        rows = P[:, j].nonzero()[0]
+        assert np.ptp(f["polymer_density"][rows]) == 0.0
 
 
 def test_helix_candidate_prefilter_is_exact():
@@ -313,3 +348,34 @@ def test_error_bars_account_for_autocorrelation():
     short = mean_and_error(x[0, :100])  # 5 τ_int: flagged
     assert not short["reliable"]
     assert autocorrelation_time(rng.standard_normal(5000)) < 1.2
+
+
+TRANSLATION = {"geometry": {"kind": "spheroid", "semi_axes": [1.0, 0.35], "box": [6.0, 3.0, 3.0],
+                            "motion": "translation"},
+               "mesh": {"h_body": 0.15, "h_far": 1.0}, "flow": {"lateral_boundary": "no-slip"}}
+
+
+def test_translating_spheroid_inflow_outflow(tmp_path):
+    # γ = 0: D/D0 = 1 to round-off.  Dumbbells are advected at −x̂ through the body frame and
+    # recycled from the outflow to the inflow layer, so all stay in the box and the count is kept.
+    from fem_flag.polymer.coupled import prepare_spheroid
+
+    scene = scene_from_dict({**TRANSLATION, "polymer": {"model": "hookean", "De": 0.2, "Gd": 0.2, "gamma": 0.0,
+                                                        "dumbbells": 3000, "seed": 1}})
+    setup = prepare_spheroid(scene, cache_dir=tmp_path)
+    assert setup.newtonian["D0"] > 0 and setup.period is None
+    p = PolymerParams(model="hookean", De=0.2, Gd=0.2, gamma=0.0, dumbbells=3000, seed=1, dt=0.05, t_end=3.0)
+    res = run_coupled(None, p, progress=False, setup=setup)
+    assert np.allclose(res.series["D_over_D0"], 1.0, rtol=0, atol=1e-12)
+    rc = res.state["rc"]
+    (xlo, xhi), (ylo, yhi), (zlo, zhi) = (-3.0, 3.0), (-1.5, 1.5), (-1.5, 1.5)
+    assert rc.shape == (3000, 3) and np.all((rc[:, 0] >= xlo) & (rc[:, 0] <= xhi))
+    # in 3 time units at speed ~1 about half of the dumbbells crossed the outflow (L_x = 6)
+    assert 0.25 * 3000 < res.diagnostics["recycled"] < 0.75 * 3000, res.diagnostics
+    # uniform density is kept, no hole at the inflow: unit slabs in x hold 3000 V_slab/V ± 5σ
+    # (binomial); the two slabs |x| < 1 lose the spheroid's half volume π a² (2/3) each
+    h, _ = np.histogram(rc[:, 0], bins=6, range=(xlo, xhi))
+    half_body = math.pi * 0.35**2 * 2.0 / 3.0
+    vol = np.array([9.0, 9.0, 9.0 - half_body, 9.0 - half_body, 9.0, 9.0])
+    expect = 3000 * vol / vol.sum()
+    assert np.all(np.abs(h - expect) < 5 * np.sqrt(expect * (1 - vol / vol.sum()))), (h, expect)

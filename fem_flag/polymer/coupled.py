@@ -76,23 +76,23 @@ Time step (order of operations in :meth:`CoupledEngine.step`)
 
 Control variate (``control_variate=True``)
 -----------------------------------------
-A parallel equilibrium ensemble (rc_eq, Q̂_eq), started equal to the main one and driven by the
-same ξ (all six columns) with no flow: V̂ = 0 and no advection of the mid-points, the same scheme
-and the same bounce-back/reflection.  Its loads are never applied to the flow (no coupling);
-they are spread and solved separately (one more locate, spread and back-solve per step, no body
-velocity) giving U_eq, N_eq.  Reported U_cv = U − U_eq, N_cv = N − N_eq; the main trajectory is
-identical with or without it.
+A parallel equilibrium ensemble of connectors Q̂_eq, started equal to Q̂, driven by the same ξ_Q
+with V̂ = 0 (no flow) and the same scheme, and placed at the main ensemble's mid-points; its beads
+get the same bounce-back/reflection (which may change Q̂_eq; the mid-point stays the main one's).
+Its loads are never applied to the flow (no coupling); they are spread and solved separately
+(one more locate, spread and back-solve per step, no body velocity) giving U_eq, N_eq (D_eq).
+Reported U_cv = U − U_eq, N_cv = N − N_eq; the main trajectory is identical with or without it.
 
-Why its expectation is zero: the law of the equilibrium ensemble does not depend on the flow, so
-it has every symmetry of the body, the box and the seeding cylinder — the mirror z → −z for the
-spheroid, the two-fold (dyad) axis ŷ through the helix centreline, (x, y, z) → (−x, y, −z), for
-the helix.  Both maps reverse the x-rotation (and the x-translation), so E[N_eq] = −E[N_eq] = 0
-and E[U_eq] = 0, up to the mesh, which is not exactly symmetric.  An earlier design placed Q̂_eq
-at the *main* ensemble's mid-points: bounce-back makes those positions depend on Q̂ ≈ Q̂_eq and
-on the flow, which tilts the law of Q̂_eq near the body and biased N_cv by −35 % of the polymer
-contribution (rotating spheroid, De = 0.1).  The price of the fix is correlation: a main
-dumbbell drifts away from its equilibrium twin with the flow, which matters only where the
-observable's sensitivity varies along the streamlines (little for the axisymmetric spheroid).
+Why E[N_eq] ≈ 0, and where it is not exact: an isotropic equilibrium stress n k_BT δ gives a
+gradient force density, which only makes pressure.  The mid-points, however, are the main
+ensemble's, and bounce-back makes them depend on Q̂ ≈ Q̂_eq, so near the body the law of Q̂_eq
+given the position is slightly anisotropic: a residual bias, measured, not derived, to be small
+(rotating spheroid, De = 0.1: E[N_eq]/N0 = 0.006 ± 0.003, against a polymer effect of ≈ 0.04;
+tests/test_coupled.py checks raw and cv agree).  Two alternatives were tried and rejected:
+equilibrium beads not bounced (they enter the body, whose penalty force then carries their
+tilted loads: a bias of −35 % of the polymer effect), and an equilibrium ensemble with its own,
+unadvected mid-points (unbiased by the body's symmetry, but it decorrelates from the main one
+within λ_H and *increased* the variance: factors 0.7 (U) and 0.3 (N) at De = 0.5).
 
 Random numbers: one numpy Generator per run (PCG64 seeded with ``seed``), drawn in numpy; all
 kernels are element-wise, spreading is deterministic, so results do not depend on the numba thread
@@ -215,7 +215,9 @@ class CoupledSetup:
     ``boundary(beads) -> beads`` applies bounce-back/reflection (x wrap is done on the mid-points);
     ``sample(n, rng) -> (n, 3)`` draws initial mid-points uniform in the seeded region of volume
     ``volume``; ``observe(u, p, load, x) -> dict`` returns the per-step observables (floats);
-    ``drift`` (3,) is added to the bead advection velocity (frame velocity).
+    ``drift`` (3,) is added to the bead advection velocity (frame velocity).  ``recycle(rc, Q, rng)
+    -> indices``, if given, acts in place on the main ensemble after the boundaries of every step
+    (an outflow/inflow condition) and returns the indices of the dumbbells it replaced.
     """
 
     problem: object
@@ -233,6 +235,7 @@ class CoupledSetup:
     period: float | None = None
     newtonian: dict = field(default_factory=dict)
     info: dict = field(default_factory=dict)
+    recycle: Callable | None = None
 
 
 def helix_candidates(points: np.ndarray, R: float, rf: float, alpha: float) -> np.ndarray:
@@ -359,13 +362,16 @@ def prepare_spheroid(scene, body_mesh=None, cache_dir=None, solver_kind: str | N
     (2 d n) and reflect at the lateral box; the observable is the held torque (no U).
 
     Mid-points start uniform in the cylinder of ``region_radius`` about the axis, outside the
-    body: V = π r_0² L_x − 4/3 π a² b.
+    body: V = π r_0² L_x − 4/3 π a² b.  A ``motion = 'translation'`` scene goes to
+    :func:`_prepare_spheroid_translation`.
     """
     from fem_flag.scene import SpheroidGeometry
 
     g = scene.geometry
-    if not isinstance(g, SpheroidGeometry) or g.motion != "rotation":
-        raise ValueError("geometry: prepare_spheroid needs a spheroid scene with motion = 'rotation'")
+    if not isinstance(g, SpheroidGeometry):
+        raise ValueError("geometry: prepare_spheroid needs a spheroid scene")
+    if g.motion == "translation":
+        return _prepare_spheroid_translation(scene, body_mesh, cache_dir, solver_kind)
     b_major, a_minor = g.semi_axes
     half = 0.5 * min(g.box[1], g.box[2])
     if not (a_minor < region_radius <= half):
@@ -398,6 +404,90 @@ def prepare_spheroid(scene, body_mesh=None, cache_dir=None, solver_kind: str | N
         newtonian={"N0": N0},
         info={"cells": int(bm.mesh.t.shape[1]), "velocity_dofs": int(3 * problem.n_free),
               "region_radius": region_radius, "solver": dict(solver.info), "timings": timings},
+    )
+
+
+def _prepare_spheroid_translation(scene, body_mesh, cache_dir, solver_kind) -> CoupledSetup:
+    """Spheroid translating along its axis at U = 1 between no-slip walls, open x ends (paper
+    IV.3, the drag D/D0).
+
+    Frames: the Stokes solve is the lab-frame field (body velocity x̂, walls at rest); the walls
+    are uniform in x, so the body frame (mesh fixed to the body, walls moving at −x̂) sees the
+    same configuration at every instant, and beads are advected with u − x̂ (``drift``).  Fluid
+    enters at x_max and leaves at x_min: a dumbbell whose mid-point comes within ℓ = 0.05 of x_min
+    is moved by L_x − ℓ to the inflow layer at x_max and given a fresh equilibrium connector
+    (``recycle``; the number density is preserved, and the inflow carries unstrained polymer as
+    the undisturbed fluid far upstream).  Beads reflect at the walls and at both x ends, bounce
+    back off the spheroid (2 d n).  The whole box outside the body is seeded:
+    V = L_x L_y L_z − 4/3 π a² b.  Observable: the drag ``drag`` = F_x the body exerts on the fluid
+    (sign as :func:`fem_flag.fem.observables.body_force_and_torque`), D/D0 against the Newtonian
+    solve of the same mesh.
+    """
+    from fem_flag.polymer.dumbbells import equilibrium_sample
+
+    g = scene.geometry
+    if g.outer != "box" or scene.flow.lateral_boundary != "no-slip":
+        raise ValueError("geometry: the translating-spheroid coupling needs outer = 'box' with "
+                         "flow.lateral_boundary = 'no-slip'")
+    b_major, a_minor = g.semi_axes
+    bm, problem, solver, ev, timings = _factored(scene, body_mesh, cache_dir, solver_kind)
+    if bm.period is not None:
+        raise ValueError("geometry: the translating-spheroid coupling needs open (non-periodic) x ends")
+    (xlo, xhi), (ylo, yhi), (zlo, zhi) = bm.bounds
+    Lx = xhi - xlo
+    layer = 0.05
+    if Lx <= 2 * b_major + 4 * layer:
+        raise ValueError(f"geometry.box: L_x = {Lx} too short for the inflow/outflow layers")
+    uB = problem.rigid_velocity(U=1.0, omega=0.0)
+    spring = scene.polymer.model, scene.polymer.b
+
+    def observe(u, p, load, x):
+        return {"drag": float(body_force_and_torque(problem, u, uB)[0][0])}
+
+    def cv_observe(u, p, load, x):
+        return {"drag": float(body_force_and_torque(problem, u, np.zeros_like(u))[0][0])}
+
+    def boundary(beads):
+        out, _ = bounce_spheroid(np.array(beads, dtype=np.float64, copy=True), a_minor, b_major)
+        return reflect_lateral(out, (xlo, ylo, zlo), (xhi, yhi, zhi), axes=(0, 1, 2))
+
+    def recycle(rc, Q, rng):
+        idx = np.flatnonzero(rc[:, 0] < xlo + layer)
+        if idx.size:
+            rc[idx, 0] += Lx - layer
+            model = DumbbellModel(spring[0], spring[1] if spring[0] == "fene" else None)
+            Q[idx] = equilibrium_sample(idx.size, model, rng)
+            # a fresh connector may put a bead beyond x_max: reflect it (the layer is far upstream)
+            beads = np.empty((2 * idx.size, 3))
+            KC.beads_from(np.ascontiguousarray(rc[idx]), np.ascontiguousarray(Q[idx]), s_len, beads)
+            beads = reflect_lateral(beads, (xlo, ylo, zlo), (xhi, yhi, zhi), axes=(0, 1, 2))
+            rci, Qi = np.empty((idx.size, 3)), np.empty((idx.size, 3))
+            KC.from_beads(beads, s_len, xlo, 0.0, rci, Qi)
+            rc[idx], Q[idx] = rci, Qi
+        return idx
+
+    s_len = scene.polymer.Gd / math.sqrt(3.0)
+
+    def sample(n, rng):
+        out = np.empty((0, 3))
+        while out.shape[0] < n:
+            m = int(1.05 * (n - out.shape[0])) + 16
+            x = np.column_stack([xlo + Lx * rng.random(m), ylo + (yhi - ylo) * rng.random(m),
+                                 zlo + (zhi - zlo) * rng.random(m)])
+            out = np.concatenate([out, x[~bounce_spheroid(x, a_minor, b_major)[1]]])
+        return np.ascontiguousarray(out[:n])
+
+    t0 = time.perf_counter()
+    u0, p0 = problem.expand(solver.solve(problem.rhs(body_velocity=uB)))
+    D0 = observe(u0, p0, None, None)["drag"]
+    timings["newtonian_solve"] = time.perf_counter() - t0
+    volume = Lx * (yhi - ylo) * (zhi - zlo) - 4.0 / 3.0 * math.pi * a_minor**2 * b_major
+    return CoupledSetup(
+        problem=problem, solver=solver, evaluator=ev, volume=volume, sample=sample, boundary=boundary,
+        observe=observe, cv_observe=cv_observe, body_velocity=uB, drift=np.array([-1.0, 0.0, 0.0]),
+        xmin=xlo, period=None, newtonian={"D0": D0}, recycle=recycle,
+        info={"cells": int(bm.mesh.t.shape[1]), "velocity_dofs": int(3 * problem.n_free),
+              "region": "box", "solver": dict(solver.info), "timings": timings},
     )
 
 
@@ -480,7 +570,6 @@ class CoupledState:
     Q_eq: np.ndarray | None = None
     cells_eq: np.ndarray | None = None
     step: int = 0
-    rc_eq: np.ndarray | None = None
 
 
 class CoupledEngine:
@@ -525,7 +614,6 @@ class CoupledEngine:
             self.diagnostics["fene_clips"] += int(KC.clip_fene(Q, self.b, 1.0 - 1e-9))
         state = CoupledState(rc=rc, Q=Q, cells=np.full(2 * p.dumbbells, -1, dtype=np.int64))
         if p.control_variate:
-            state.rc_eq = rc.copy()
             state.Q_eq = Q.copy()
             state.cells_eq = np.full(2 * p.dumbbells, -1, dtype=np.int64)
         return state
@@ -573,7 +661,7 @@ class CoupledEngine:
         """Observables ``<key>_eq`` of the uncoupled equilibrium ensemble's loads alone (no body
         velocity, no wall velocity)."""
         t0 = time.perf_counter()
-        KC.beads_from(state.rc_eq, state.Q_eq, self.s, self._beads)
+        KC.beads_from(state.rc, state.Q_eq, self.s, self._beads)
         loc = self.setup.evaluator.locate(self._beads, cells_hint=state.cells_eq)
         if np.any(loc.cells < 0):
             raise PolymerBlowUp(state.step, "equilibrium-ensemble beads outside the mesh")
@@ -589,8 +677,8 @@ class CoupledEngine:
         return {k + "_eq": v for k, v in obs.items()}
 
     def _equilibrium_advance(self, state: CoupledState, xi: np.ndarray) -> None:
-        """The main step's scheme with V̂ = 0 and no advection, the same ξ, then the same
-        boundaries (bounce-back, reflection, x wrap)."""
+        """Q̂_eq by the main step's scheme with V̂ = 0 and the same ξ_Q; then its beads about the
+        main ensemble's new mid-points get the same boundaries (call after the main update)."""
         t0 = time.perf_counter()
         p = self.params
         Z = np.zeros_like(state.Q_eq)
@@ -602,11 +690,10 @@ class CoupledEngine:
             KC.hookean_predictor(state.Q_eq, Z, self.dtau, xi, self.sqrt_dtau, Qn)
         else:
             KC.hookean_corrector(state.Q_eq, Z, Z, self.dtau, xi, self.sqrt_dtau, Qn)
-        rcn = np.empty_like(state.rc_eq)
-        KC.centre_predictor(state.rc_eq, Z, self.dt, xi, self.sc, rcn)
-        KC.beads_from(rcn, Qn, self.s, self._beads)
+        KC.beads_from(state.rc, Qn, self.s, self._beads)
         beads = self.setup.boundary(self._beads)
-        KC.from_beads(beads, self.s, self.setup.xmin, self.period or 0.0, state.rc_eq, state.Q_eq)
+        rc_shifted = np.empty_like(state.rc)
+        KC.from_beads(beads, self.s, self.setup.xmin, self.period or 0.0, rc_shifted, state.Q_eq)
         if p.model == "fene":
             KC.clip_fene(state.Q_eq, self.b, 1.0 - 1e-9)
         self.timings["control_variate"] += time.perf_counter() - t0
@@ -663,9 +750,6 @@ class CoupledEngine:
             Qp = Qn
             self.timings["integrate"] += time.perf_counter() - t0
 
-        if p.control_variate:
-            self._equilibrium_advance(state, xi)
-
         t0 = time.perf_counter()
         bad = KC.bad_state(rcp, Qp, 0.0, self.b)
         if bad.any():
@@ -677,6 +761,10 @@ class CoupledEngine:
         KC.from_beads(beads, self.s, self.setup.xmin, self.period or 0.0, state.rc, state.Q)
         if p.model == "fene":
             self.diagnostics["fene_clips"] += int(KC.clip_fene(state.Q, self.b, 1.0 - 1e-9))
+        recycled = None
+        if self.setup.recycle is not None:
+            recycled = self.setup.recycle(state.rc, state.Q, rng)
+            self.diagnostics["recycled"] = self.diagnostics.get("recycled", 0) + int(recycled.size)
         hp = self.period / self.s if self.period else 0.0
         bad = KC.bad_state(state.rc, state.Q, hp, self.b)
         if bad.any():
@@ -684,6 +772,10 @@ class CoupledEngine:
             reason = {1: "non-finite bead state", 2: "connector longer than the period",
                       3: "FENE overflow |Q| >= Q_m"}[code]
             raise PolymerBlowUp(state.step, reason + f" ({int(np.count_nonzero(bad))} dumbbells)")
+        if p.control_variate:
+            self._equilibrium_advance(state, xi)
+            if recycled is not None and recycled.size:  # fresh equilibrium connectors: twins restart equal
+                state.Q_eq[recycled] = state.Q[recycled]
         state.cells = loc.cells
         state.step += 1
         self.timings["boundary"] += time.perf_counter() - t0
@@ -787,6 +879,10 @@ def _normalise(series: dict, newt: dict) -> dict:
         out["U_over_U0"] = out["U"] / newt["U0"]
         if "U_eq" in out:
             out["U_cv_over_U0"] = (out["U"] - out["U_eq"]) / newt["U0"]
+    if "drag" in out and "D0" in newt:
+        out["D_over_D0"] = out["drag"] / newt["D0"]
+        if "drag_eq" in out:
+            out["D_cv_over_D0"] = (out["drag"] - out["drag_eq"]) / newt["D0"]
     if "torque" in out and "N0" in newt:
         out["N_over_N0"] = out["torque"] / newt["N0"]
         if "torque_eq" in out:
@@ -852,7 +948,7 @@ def run_coupled(scene, params: PolymerParams, progress: bool = True, checkpoint=
         st = ck["state"]
         state = CoupledState(rc=np.ascontiguousarray(st["rc"]), Q=np.ascontiguousarray(st["Q"]),
                              cells=np.ascontiguousarray(st["cells"]), Q_eq=st.get("Q_eq"),
-                             cells_eq=st.get("cells_eq"), rc_eq=st.get("rc_eq"), step=ck["step"])
+                             cells_eq=st.get("cells_eq"), step=ck["step"])
         eng.diagnostics.update(ck["meta"].get("diagnostics", {}))
         rng = restore_generator(ck["rng_state"])
         series = {k: list(v) for k, v in ck["series"].items()}
@@ -867,7 +963,7 @@ def run_coupled(scene, params: PolymerParams, progress: bool = True, checkpoint=
         return write_checkpoint(
             checkpoint, step=state.step, t=state.step * params.dt,
             state={"rc": state.rc, "Q": state.Q, "cells": state.cells, "Q_eq": state.Q_eq,
-                   "cells_eq": state.cells_eq, "rc_eq": state.rc_eq},
+                   "cells_eq": state.cells_eq},
             series=series, rng_state=rng.bit_generator.state,
             meta={"params": meta, "diagnostics": eng.diagnostics})
 
@@ -910,7 +1006,7 @@ def run_coupled(scene, params: PolymerParams, progress: bool = True, checkpoint=
         newtonian=dict(setup.newtonian),
         quasi_steady=quasi_steady(out_series) if out_series["t"].size else {},
         timings=timings,
-        state={"rc": state.rc, "Q": state.Q, "Q_eq": state.Q_eq, "rc_eq": state.rc_eq, "cells": state.cells,
+        state={"rc": state.rc, "Q": state.Q, "Q_eq": state.Q_eq, "cells": state.cells,
                "step": state.step, "t": state.step * params.dt},
         params=asdict(params),
         diagnostics=dict(eng.diagnostics),
