@@ -235,16 +235,22 @@ class Scene(_Strict):
             raise ValueError("time: a Newtonian scene has no time loop; [time] needs a polymer model")
         if self.polymer.model in ("hookean", "fene") and self.geometry.kind == "spheroid":
             g = self.geometry
-            if g.motion != "rotation" or g.outer != "box":
+            if g.outer != "box":
                 raise ValueError(
                     f"polymer.model = {self.polymer.model!r}: dumbbell coupling for spheroids is built for "
-                    "motion = 'rotation' in outer = 'box' only"
+                    "outer = 'box' only"
                 )
-            side = min(g.box[1], g.box[2]) / 2
-            if not g.semi_axes[1] < self.polymer.region_radius <= side:
+            if g.motion == "translation":
+                if self.flow.lateral_boundary != "no-slip":
+                    raise ValueError("flow.lateral_boundary: a translating spheroid with dumbbells needs "
+                                     "'no-slip' walls (the body frame sees the walls move)")
+                if "region_radius" in self.polymer.model_fields_set:
+                    raise ValueError("polymer.region_radius: not used by a translating spheroid (the "
+                                     "whole box is seeded and fed at the inflow); remove it")
+            elif not g.semi_axes[1] < self.polymer.region_radius <= min(g.box[1], g.box[2]) / 2:
                 raise ValueError(
                     f"polymer.region_radius = {self.polymer.region_radius} must be in (minor semi-axis, half the box side] "
-                    f"= ({g.semi_axes[1]:.4g}, {side:.4g}]"
+                    f"= ({g.semi_axes[1]:.4g}, {min(g.box[1], g.box[2]) / 2:.4g}]"
                 )
         elif self.polymer.model in ("hookean", "fene"):
             if self.flow.lateral_boundary != "zero-gradient":

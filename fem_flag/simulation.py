@@ -168,7 +168,8 @@ def newtonian_observables(scene: Scene, problem: StokesProblem, solver, body_mes
 
 def _run_dumbbells(scene: Scene, bm, out: Path | None, timings: dict):
     """Two-way coupled Brownian-dynamics dumbbells (see fem_flag.polymer.coupled) on a helix
-    scene (force-free U and torque) or a rotating-spheroid scene (torque).
+    scene (force-free U and torque), a rotating-spheroid scene (torque) or a translating-spheroid
+    scene (drag).
 
     Observables: the Newtonian U0 (helix), N0 of the same mesh, and the quasi-steady means
     and standard errors (autocorrelation-time based) of U, N, U/U0, N/N0 over the second half of
@@ -199,10 +200,16 @@ def _run_dumbbells(scene: Scene, bm, out: Path | None, timings: dict):
     every = max(1, (n_steps - n_steps // 2) // 50)
     acc: dict = {}
 
+    from .polymer.stress import MeshStructure
+
+    on_mesh = MeshStructure(setup.problem, setup.evaluator, volume=setup.volume, n_dumbbells=params.dumbbells,
+                            De=ps.De, b=ps.b if ps.b is not None else math.inf)
+
     def accumulate(state, t):
-        if not isinstance(g, HelixGeometry):  # helical-symmetry maps only (spheroid: not built)
-            return
         if state.step <= n_steps // 2 or (state.step - n_steps // 2) % every:
+            return
+        on_mesh.add(state.rc, state.Q, t)
+        if not isinstance(g, HelixGeometry):  # helical-symmetry maps: helix only
             return
         bins = helical_bins(
             state.rc, state.Q, alpha=math.cos(g.phi), period=g.period, volume=setup.volume, De=ps.De,
@@ -217,8 +224,9 @@ def _run_dumbbells(scene: Scene, bm, out: Path | None, timings: dict):
     timings["time_loop"] = time.perf_counter() - t0
     qs = res.quasi_steady
     obs = dict(res.newtonian)
-    for key, name in (("U", "U"), ("torque", "torque"), ("U_over_U0", "U_over_U0"), ("N_over_N0", "N_over_N0"),
-                      ("U_cv_over_U0", "U_over_U0_cv"), ("N_cv_over_N0", "N_over_N0_cv")):
+    for key, name in (("U", "U"), ("torque", "torque"), ("drag", "drag"), ("U_over_U0", "U_over_U0"),
+                      ("N_over_N0", "N_over_N0"), ("D_over_D0", "D_over_D0"), ("U_cv_over_U0", "U_over_U0_cv"),
+                      ("N_cv_over_N0", "N_over_N0_cv"), ("D_cv_over_D0", "D_over_D0_cv")):
         if key in qs:
             obs[name] = qs[key]["mean"]
             obs[name + "_se"] = qs[key]["se"]
@@ -234,13 +242,18 @@ def _run_dumbbells(scene: Scene, bm, out: Path | None, timings: dict):
     u, p = problem.expand(solver.solve(problem.rhs(body_velocity=setup.body_velocity)))
     polymer = {"params": res.params, "weight": res.weight, "diagnostics": res.diagnostics,
                "quasi_steady": qs, "timings": res.timings}
+    fields = {"u": u, "p": p}
+    if on_mesh.snapshots:
+        fields.update(on_mesh.fields())
+        polymer["mesh_structure"] = {"snapshots": on_mesh.snapshots, "window": [on_mesh.times[0], on_mesh.times[-1]],
+                                     "projection": "lumped-mass P1 (vertex fields in fields.vtu)"}
     structure = None
     if acc:
         n = len(acc["times"])
         structure = {k: (v if k in ("edges", "times") else v / n) for k, v in acc.items()}
         structure["snapshots"] = n
         structure["window"] = [acc["times"][0], acc["times"][-1]]
-    return problem, solver, obs, {"u": u, "p": p}, res.series, polymer, structure
+    return problem, solver, obs, fields, res.series, polymer, structure
 
 
 def run(scene: Scene | str | Path, out: Path | str | None = None, cache_dir: Path | None = None) -> RunResult:

@@ -80,7 +80,14 @@ def vertex_fields(result) -> dict:
     """P2 velocity and P1 pressure at the mesh vertices (scikit-fem numbers vertex dofs first)."""
     nv = result.body_mesh.mesh.p.shape[1]
     u, p = result.fields["u"], result.fields["p"]
-    return {"velocity": np.ascontiguousarray(u[:, :nv].T), "pressure": np.asarray(p[:nv])}
+    out = {"velocity": np.ascontiguousarray(u[:, :nv].T), "pressure": np.asarray(p[:nv])}
+    for k in POLYMER_VERTEX_FIELDS:  # dumbbell scenes: time-averaged structure on the vertices
+        if k in result.fields:
+            out[k] = np.asarray(result.fields[k])
+    return out
+
+
+POLYMER_VERTEX_FIELDS = ("polymer_density", "tau_p", "tau_p_trace", "tau_p_n1")
 
 
 def write_vtu(result, path: Path) -> Path:
@@ -115,6 +122,10 @@ def write_outputs(result, out: Path) -> dict:
             from ..viz.export import binned_png, cross_section_png
 
             files["png"] = cross_section_png(result, out / "cross_section.png")
+            if "tau_p_trace" in result.fields:
+                files["png_tau_p_trace"] = cross_section_png(
+                    result, out / "tau_p_trace.png", scalar="tau_p_trace",
+                    label="tr(tau_p)/(eta_p omega), time-averaged, projected on the mesh")
             if result.structure is not None:
                 st = result.structure
                 labels = {"trace": "tr(tau_p)", "n1": "tau_tt - tau_rr", "density": "n / n_p"}

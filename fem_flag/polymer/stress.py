@@ -22,7 +22,10 @@ import numpy as np
 
 from fem_flag.kernels import dumbbells as KD
 
-__all__ = ["kramers_kirkwood", "helical_frame", "helical_bins"]
+__all__ = ["kramers_kirkwood", "helical_frame", "helical_bins", "MeshStructure"]
+
+# symmetric-tensor components written to the mesh (xx, yy, zz, xy, xz, yz)
+_SYM = ((0, 0), (1, 1), (2, 2), (0, 1), (0, 2), (1, 2))
 
 
 def kramers_kirkwood(Q, De: float, b: float = np.inf, weights=None) -> np.ndarray:
@@ -95,3 +98,74 @@ def helical_bins(rc, Q, *, alpha: float, period: float, volume: float, De: float
         "n1": n1.reshape(nb, nb),
         "tau": tau.reshape(nb, nb, 3, 3),
     }
+
+
+class MeshStructure:
+    """Time-averaged number density and Kramers–Kirkwood stress projected onto the mesh vertices.
+
+    Each snapshot spreads, for every dumbbell at its mid-point, the values 1, (Q F − δ) (six
+    symmetric components) and Q_θ F_θ − Q_r F_r (polar about the x axis) with the P1 basis; the
+    sums over snapshots are divided by the lumped P1 mass ∫φ_a and the snapshot count — the
+    lumped-mass L2 projection of the dumbbell distribution, linear in the snapshots, exact for
+    the integral (Σ_a value_a ∫φ_a = the ensemble total).  Periodic twin vertices are merged
+    through the pressure space's periodic map ``problem.Pp`` so the x faces carry one value.
+    Normalisation as :func:`helical_bins`: density by n_sim = N/V, stresses by η_p ω
+    (τ_p = n (Q F − δ)/(n_sim De) in spring units).  Resolution is that of the mesh: dumbbells
+    closer than a cell to the body are smeared over it.
+
+    Parameters
+    ----------
+    problem : StokesProblem (its P1 pressure basis and periodic map)
+    evaluator : PointEvaluator of the same mesh
+    volume : seeded volume V; n_dumbbells : N; De : Deborah number; b : FENE b (inf: Hookean)
+    """
+
+    def __init__(self, problem, evaluator, *, volume: float, n_dumbbells: int, De: float, b: float = np.inf):
+        from skfem import LinearForm, asm
+
+        @LinearForm
+        def one(v, w):
+            return v
+
+        self.problem, self.evaluator = problem, evaluator
+        self.mass = asm(one, problem.pbasis)
+        self.n_sim = n_dumbbells / volume
+        self.De, self.b = float(De), float(b)
+        self.sums = np.zeros((8, self.mass.size))
+        self.snapshots = 0
+        self.times: list = []
+        self._cells = None
+
+    def add(self, rc, Q, t: float) -> None:
+        """Spread one snapshot (mid-points rc (N, 3) flow units, connectors Q (N, 3) spring units)."""
+        Q = np.ascontiguousarray(Q, dtype=np.float64)
+        F = np.empty_like(Q)
+        KD.spring_forces(Q, self.b, F)
+        QF = Q[:, :, None] * F[:, None, :] - np.eye(3)[None]
+        r = np.hypot(rc[:, 1], rc[:, 2])
+        r[r == 0] = 1.0
+        er = np.column_stack([rc[:, 1] / r, rc[:, 2] / r])
+        qr, qt = Q[:, 1] * er[:, 0] + Q[:, 2] * er[:, 1], -Q[:, 1] * er[:, 1] + Q[:, 2] * er[:, 0]
+        fr, ft = F[:, 1] * er[:, 0] + F[:, 2] * er[:, 1], -F[:, 1] * er[:, 1] + F[:, 2] * er[:, 0]
+        vals = np.empty((Q.shape[0], 8))
+        vals[:, 0] = 1.0
+        for k, (i, j) in enumerate(_SYM):
+            vals[:, 1 + k] = QF[:, i, j]
+        vals[:, 7] = qt * ft - qr * fr
+        loc = self.evaluator.locate(np.ascontiguousarray(rc, dtype=np.float64), cells_hint=self._cells)
+        self._cells = loc.cells
+        self.sums += self.evaluator.spread(vals, loc, basis_kind="P1", allow_outside=True)
+        self.snapshots += 1
+        self.times.append(float(t))
+
+    def fields(self) -> dict:
+        """Vertex fields: ``polymer_density`` (n/n_sim), ``tau_p`` (n_v, 6: xx yy zz xy xz yz),
+        ``tau_p_trace``, ``tau_p_n1`` (τ_θθ − τ_rr), all normalised as the class doc."""
+        if not self.snapshots:
+            raise ValueError("MeshStructure.fields: no snapshot was added")
+        P = self.problem.Pp
+        red = (self.sums @ P) / (P.T @ self.mass)[None, :]
+        full = (P @ red.T).T / self.snapshots
+        tau = full[1:7] / (self.n_sim * self.De)
+        return {"polymer_density": full[0] / self.n_sim, "tau_p": np.ascontiguousarray(tau.T),
+                "tau_p_trace": tau[0] + tau[1] + tau[2], "tau_p_n1": full[7] / (self.n_sim * self.De)}

@@ -74,8 +74,8 @@ def plane_contour_png(
     return path
 
 
-def cross_section_png(result, path: Path) -> Path:
-    """Velocity magnitude on the section x = mid-box, body outlined."""
+def cross_section_png(result, path: Path, scalar: str = "velocity magnitude", label: str | None = None) -> Path:
+    """``scalar`` (default the velocity magnitude) on the section x = mid-box, body outlined."""
     from ..io.results import vertex_fields
 
     m = result.body_mesh.mesh
@@ -86,12 +86,13 @@ def cross_section_png(result, path: Path) -> Path:
         m.p.T,
         m.t.T,
         vertex_fields(result),
-        "velocity magnitude",
+        scalar,
         path,
         origin=(x_mid, 0.0, 0.0),
         normal=(1.0, 0.0, 0.0),
         body_cells=m.subdomains["body"],
-        title=f"{result.scene.name}: speed on the section x = {x_mid:.3g} (lab frame, held rotation)",
+        title=f"{result.scene.name}: {label or 'speed'} on the section x = {x_mid:.3g}"
+              + (" (lab frame, held rotation)" if label is None else ""),
         window=half,
     )
 
