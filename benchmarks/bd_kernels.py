@@ -2,17 +2,20 @@
 
     python benchmarks/bd_kernels.py [--sizes 1e5 1e6 4e6] [--probes 2000] [--threads 2]
 
-Per size N: one warm-up step, then the median of 3 timed repeats of the particle part of a step
-(locate with warm start + P2 evaluation at 2N beads + spring forces + integrate + spread onto the
-P2 load), bead-steps/s = 2N / time, and the bytes per dumbbell counted from the engine's state and
-work arrays.  For N = 1e6: one full coupled step including the Stokes back-solve.  For the ratio:
-a few thousand points through scikit-fem's ``Basis.probes``.
+Per size N: one warm-up step, then 3 timed steps of the engine (``CoupledEngine.step``, Hookean,
+iterations = 1: the blocked step).  The particle part of a step (locate with warm start + P2
+evaluation at 2N beads + spring forces + integrate + boundaries + spread onto the P2 load) is the
+step time less the Stokes back-solve and the observables; bead-steps/s = 2N / that time (median).
+Bytes per dumbbell are measured: the state arrays plus the peak of numpy's traced allocations
+during one step (tracemalloc), divided by N.  The N = 1e6 row also gives the full coupled step.
+For the ratio: a few thousand points through scikit-fem's ``Basis.probes``.
 """
 
 from __future__ import annotations
 
 import argparse
 import time
+import tracemalloc
 
 import numba
 import numpy as np
@@ -29,8 +32,6 @@ def main():
 
     from skfem import Basis, ElementTetP2
 
-    from fem_flag.kernels import coupled as KC
-    from fem_flag.kernels import dumbbells as KD
     from fem_flag.polymer.coupled import CoupledEngine, PolymerParams, prepare_helix
     from fem_flag.scene import load_scene
 
@@ -43,50 +44,31 @@ def main():
     rows = []
     for N in [int(s) for s in a.sizes]:
         p = PolymerParams(model="hookean", De=1.0, Gd=0.55, gamma=0.05, dumbbells=N, seed=0, dt=0.01,
-                          t_end=0.01)
+                          t_end=0.05)
         eng = CoupledEngine(setup, p)
         rng = np.random.Generator(np.random.PCG64(0))
         st = eng.initial_state(rng)
-
-        def particle_step():
-            loc = eng.locate(st.rc, st.Q, st.cells)
-            load = eng.load(st.Q, loc)
-            V0, vbar0 = eng.velocities(u, loc)
-            xi = rng.standard_normal((N, 6))
-            Qp = np.empty_like(st.Q)
-            rcp = np.empty_like(st.rc)
-            KC.hookean_predictor(st.Q, V0, eng.dtau, xi, eng.sqrt_dtau, Qp)
-            KC.centre_predictor(st.rc, vbar0, eng.dt, xi, eng.sc, rcp)
-            KC.beads_from(rcp, Qp, eng.s, eng._beads)
-            beads = setup.boundary(eng._beads)
-            KC.from_beads(beads, eng.s, setup.xmin, setup.period, st.rc, st.Q)
-            st.cells = loc.cells
-            return load
-
-        particle_step()  # warm-up (JIT, first cold locate)
-        ts = []
+        eng.step(st, rng)  # warm-up: JIT, first cold locate
+        parts, fulls = [], []
         for _ in range(3):
+            before = dict(eng.timings)
             t0 = time.perf_counter()
-            particle_step()
-            ts.append(time.perf_counter() - t0)
-        tp = float(np.median(ts))
-        # bytes: state rc, Q, cells(2N) + engine buffers beads, loads (2N×3), F + per-step transients
-        # located (2N × (8 + 32)), velocities (2N×3), V, vbar, xi (N×6), predictor copies (2 N×3),
-        # spread transient 64 B per point (kernels.points.spread_gather)
-        per = (24 + 24 + 16) + (48 + 48 + 24) + 2 * 40 + 48 + 48 + 48 + 48 + 2 * 64
-        row = {"N": N, "particle_step_s": tp, "bead_steps_per_s": 2 * N / tp, "bytes_per_dumbbell": per}
-        if N == 1_000_000:
-            p1 = PolymerParams(model="hookean", De=1.0, Gd=0.55, gamma=0.05, dumbbells=N, seed=0,
-                               dt=0.01, t_end=0.01)
-            e1 = CoupledEngine(setup, p1)
-            r1 = np.random.Generator(np.random.PCG64(0))
-            s1 = e1.initial_state(r1)
-            e1.step(s1, r1)  # warm start
-            t0 = time.perf_counter()
-            e1.step(s1, r1)
-            row["full_step_s"] = time.perf_counter() - t0
-            row["full_step_breakdown"] = {k: round(v, 3) for k, v in e1.timings.items()}
-        rows.append(row)
+            eng.step(st, rng)
+            full = time.perf_counter() - t0
+            solve = (eng.timings["solve"] - before["solve"]) + (eng.timings["observe"] - before["observe"])
+            parts.append(full - solve)
+            fulls.append(full)
+        state_bytes = st.rc.nbytes + st.Q.nbytes + st.cells.nbytes
+        tracemalloc.start()
+        tracemalloc.reset_peak()
+        base = tracemalloc.get_traced_memory()[0]
+        eng.step(st, rng)
+        peak = tracemalloc.get_traced_memory()[1] - base
+        tracemalloc.stop()
+        tp = float(np.median(parts))
+        rows.append({"N": N, "particle_step_s": tp, "bead_steps_per_s": 2 * N / tp,
+                     "bytes_per_dumbbell": (state_bytes + peak) / N, "state_bytes_per_dumbbell": state_bytes / N,
+                     "full_step_s": float(np.median(fulls))})
         del eng, st
 
     # skfem probes for the ratio
@@ -103,12 +85,11 @@ def main():
     t_ours = time.perf_counter() - t0
 
     print(f"\nnumba threads: {numba.get_num_threads()}")
-    print(f"{'N':>10} {'particle step [s]':>18} {'bead-steps/s':>14} {'B/dumbbell':>11} {'full step [s]':>14}")
+    print(f"{'N':>10} {'particle step [s]':>18} {'bead-steps/s':>14} {'B/dumbbell':>11} {'(state)':>8} "
+          f"{'full step [s]':>14}")
     for r in rows:
         print(f"{r['N']:>10.0e} {r['particle_step_s']:>18.3f} {r['bead_steps_per_s']:>14.3e} "
-              f"{r['bytes_per_dumbbell']:>11d} {r.get('full_step_s', float('nan')):>14.3f}")
-        if "full_step_breakdown" in r:
-            print("   full-step breakdown (2 steps, s):", r["full_step_breakdown"])
+              f"{r['bytes_per_dumbbell']:>11.0f} {r['state_bytes_per_dumbbell']:>8.0f} {r['full_step_s']:>14.3f}")
     print(f"\nskfem Basis.probes: {a.probes} points in {t_probe:.2f} s ({1e3 * t_probe / a.probes:.3f} ms/point); "
           f"PointEvaluator cold locate+evaluate: {t_ours:.4f} s; ratio {t_probe / max(t_ours, 1e-12):.0f}×")
 

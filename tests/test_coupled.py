@@ -141,6 +141,31 @@ def test_control_variate_is_uncoupled_and_starts_as_the_polymer_part(helix):
     assert not np.array_equal(on.state["Q_eq"], on.state["Q"])
 
 
+@pytest.mark.parametrize("model", ["hookean", "fene"])
+def test_blocked_step_equals_the_whole_ensemble_step(helix, monkeypatch, model):
+    # The blocked step (iterations = 1) must reproduce the whole-ensemble step: same noise stream
+    # (consecutive block draws = one draw), element-wise kernels; only the load's summation order
+    # differs (block by block), so states agree to round-off amplified over 4 steps (1e-9).
+    import fem_flag.polymer.coupled as C
+
+    monkeypatch.setattr(C, "BLOCK", 400)
+    p = _params(model=model, b=40.0 if model == "fene" else None, control_variate=True, dumbbells=1500)
+    out = []
+    for name in ("_step_blocked", "_step_full"):
+        eng = CoupledEngine(helix, p)
+        rng = np.random.Generator(np.random.PCG64(5))
+        st = eng.initial_state(rng)
+        series = [getattr(eng, name)(st, rng) for _ in range(4)]
+        out.append((st, series))
+    (a, sa), (b, sb) = out
+    for k in ("rc", "Q", "Q_eq"):
+        np.testing.assert_allclose(getattr(a, k), getattr(b, k), rtol=0, atol=1e-9)
+    assert np.array_equal(a.cells, b.cells)
+    for oa, ob in zip(sa, sb):
+        for k in oa:
+            assert math.isclose(oa[k], ob[k], rel_tol=1e-9, abs_tol=1e-12), k
+
+
 def test_blow_up_has_a_named_reason_and_keeps_the_checkpoint(helix, tmp_path):
     # Hookean Euler–Maruyama with dt/De = 6 (unstable beyond 4): Q → −2Q + 2.45ξ per step, so the
     # x-extent of some connector exceeds the period (13 sqrt(k_BT/H)) at step 1 or 2

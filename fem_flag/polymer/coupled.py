@@ -133,6 +133,11 @@ __all__ = [
 ]
 
 
+#: Dumbbells per block of the blocked step (work arrays ~ 1 KB per dumbbell of a block, so ~70 MB
+#: per block, independent of N).  Part of the arithmetic: results are reproducible for a given
+#: value (the load is summed block by block in a fixed order).
+BLOCK = 65_536
+
 # ------------------------------------------------------------------------------------------------
 # Parameters
 # ------------------------------------------------------------------------------------------------
@@ -594,9 +599,25 @@ class CoupledEngine:
                                          "boundary", "control_variate", "observe")}
         self.diagnostics = {"fene_clips": 0}
         n = params.dumbbells
-        self._beads = np.empty((2 * n, 3))
-        self._F = np.empty((n, 3))
-        self._loads = np.empty((2 * n, 3))
+        self._work = None  # whole-ensemble work arrays, allocated on first use (not by the blocked step)
+
+    def _buffers(self):
+        if self._work is None:
+            n = self.params.dumbbells
+            self._work = (np.empty((2 * n, 3)), np.empty((n, 3)), np.empty((2 * n, 3)))
+        return self._work
+
+    @property
+    def _beads(self):
+        return self._buffers()[0]
+
+    @property
+    def _F(self):
+        return self._buffers()[1]
+
+    @property
+    def _loads(self):
+        return self._buffers()[2]
 
     # --- state --------------------------------------------------------------------------------
     def initial_state(self, rng: np.random.Generator) -> CoupledState:
@@ -699,8 +720,169 @@ class CoupledEngine:
         self.timings["control_variate"] += time.perf_counter() - t0
 
     # --- one step ------------------------------------------------------------------------------
+    # --- blocked step (iterations = 1) ----------------------------------------------------------
+    def _blocks(self):
+        n = self.params.dumbbells
+        for a in range(0, n, BLOCK):
+            yield a, min(n, a + BLOCK)
+
+    def _locate_block(self, rc, Q, cells, a, b, step, what="beads"):
+        """Locate the 2(b − a) beads of dumbbells a..b (hints from ``cells``, the (2N,) bead
+        cells: bead 1 of all, then bead 2 of all); returns (beads, located)."""
+        n = self.params.dumbbells
+        beads = np.empty((2 * (b - a), 3))
+        KC.beads_from(rc[a:b], Q[a:b], self.s, beads)
+        hint = np.concatenate([cells[a:b], cells[n + a:n + b]])
+        loc = self.setup.evaluator.locate(beads, cells_hint=hint)
+        if np.any(loc.cells < 0):
+            raise PolymerBlowUp(step, f"{int(np.count_nonzero(loc.cells < 0))} {what} outside the mesh")
+        return beads, loc
+
+    def _blocked_load(self, rc, Q, cells, step, what="beads"):
+        """Σ over blocks of the spread weighted spring forces (fixed block order: the sum does not
+        depend on the thread count); ``cells`` is updated in place with the located cells."""
+        t0 = time.perf_counter()
+        n = self.params.dumbbells
+        load = np.zeros((3, self.n_u))
+        for a, b in self._blocks():
+            _, loc = self._locate_block(rc, Q, cells, a, b, step, what)
+            cells[a:b], cells[n + a:n + b] = loc.cells[: b - a], loc.cells[b - a:]
+            F = np.empty((b - a, 3))
+            KD.spring_forces(Q[a:b], self.b, F)
+            loads = np.empty((2 * (b - a), 3))
+            KC.bead_loads(F, self.c, loads)
+            load += self.setup.evaluator.spread(loads, located=loc, n_dofs=self.n_u, basis_kind="P2")
+        self.timings["spring_spread"] += time.perf_counter() - t0
+        return load
+
+    def _step_blocked(self, state: CoupledState, rng: np.random.Generator) -> dict:
+        """One step as :meth:`step` (module doc, items 1–9) with the particle work in blocks."""
+        p = self.params
+        n = p.dumbbells
+        cells = state.cells.copy()
+        load = self._blocked_load(state.rc, state.Q, cells, state.step)
+        u, pres = self.solve(load)
+        t0 = time.perf_counter()
+        obs = self.setup.observe(u, pres, load, (state, self))
+        self.timings["observe"] += time.perf_counter() - t0
+        if p.control_variate:
+            t0 = time.perf_counter()
+            load_eq = self._blocked_load(state.rc, state.Q_eq, state.cells_eq, state.step,
+                                         "equilibrium-ensemble beads")
+            self.timings["control_variate"] += time.perf_counter() - t0
+            u_eq, p_eq = self.solve(load_eq, with_body=False)
+            o_eq = (self.setup.cv_observe or self.setup.observe)(u_eq, p_eq, load_eq, None)
+            obs.update({k + "_eq": v for k, v in o_eq.items()})
+        hp = self.period / self.s if self.period else 0.0
+        reasons = {1: "non-finite bead state", 2: "connector longer than the period", 3: "FENE overflow |Q| >= Q_m"}
+        fene = p.model == "fene"
+        for a, b in self._blocks():
+            m = b - a
+            t0 = time.perf_counter()
+            _, loc = self._locate_block(state.rc, state.Q, cells, a, b, state.step)
+            self.timings["locate"] += time.perf_counter() - t0
+            V0, vbar0 = self._velocities_block(u, loc, m)
+            xi = rng.standard_normal((m, 6))
+            t0 = time.perf_counter()
+            rc0, Q0 = state.rc[a:b], state.Q[a:b]
+            Qp, rcp = np.empty((m, 3)), np.empty((m, 3))
+            if fene:
+                KD.fene_predictor(Q0, V0, self.dtau, self.b, xi, self.sqrt_dtau, Qp)
+            else:
+                KC.hookean_predictor(Q0, V0, self.dtau, xi, self.sqrt_dtau, Qp)
+            KC.centre_predictor(rc0, vbar0, self.dt, xi, self.sc, rcp)
+            self.timings["integrate"] += time.perf_counter() - t0
+            if fene:  # trapezoidal corrector with u^n at the predicted beads
+                t0 = time.perf_counter()
+                beads = np.empty((2 * m, 3))
+                KC.beads_from(rcp, Qp, self.s, beads)
+                loc1 = self.setup.evaluator.locate(beads, cells_hint=loc.cells)
+                if np.any(loc1.cells < 0):  # predicted beads may leave the box: clamp them by reflection
+                    loc1 = self.setup.evaluator.locate(self.setup.boundary(beads), cells_hint=loc.cells)
+                    if np.any(loc1.cells < 0):
+                        raise PolymerBlowUp(state.step, "predicted beads outside the mesh")
+                self.timings["locate"] += time.perf_counter() - t0
+                V1, vbar1 = self._velocities_block(u, loc1, m)
+                t0 = time.perf_counter()
+                Qp = Q0.copy()
+                KD.fene_corrector(Qp, V0, V1, self.dtau, self.b, xi, self.sqrt_dtau)
+                KC.centre_corrector(rc0, vbar0, vbar1, self.dt, xi, self.sc, rcp)
+                self.timings["integrate"] += time.perf_counter() - t0
+            t0 = time.perf_counter()
+            bad = KC.bad_state(rcp, Qp, 0.0, self.b)
+            if bad.any():
+                raise PolymerBlowUp(state.step, reasons[int(bad.max())] + f" ({int(np.count_nonzero(bad))} dumbbells)")
+            beads = np.empty((2 * m, 3))
+            KC.beads_from(rcp, Qp, self.s, beads)
+            beads = self.setup.boundary(beads)
+            rcn, Qn = np.empty((m, 3)), np.empty((m, 3))
+            KC.from_beads(beads, self.s, self.setup.xmin, self.period or 0.0, rcn, Qn)
+            if fene:
+                self.diagnostics["fene_clips"] += int(KC.clip_fene(Qn, self.b, 1.0 - 1e-9))
+            state.rc[a:b], state.Q[a:b] = rcn, Qn
+            if p.control_variate:
+                self._equilibrium_advance_block(state, xi, a, b)
+            self.timings["boundary"] += time.perf_counter() - t0
+        t0 = time.perf_counter()
+        if self.setup.recycle is not None:
+            recycled = self.setup.recycle(state.rc, state.Q, rng)
+            self.diagnostics["recycled"] = self.diagnostics.get("recycled", 0) + int(recycled.size)
+            if p.control_variate and recycled.size:  # fresh equilibrium connectors: twins restart equal
+                state.Q_eq[recycled] = state.Q[recycled]
+        bad = KC.bad_state(state.rc, state.Q, hp, self.b)
+        if bad.any():
+            raise PolymerBlowUp(state.step, reasons[int(bad.max())] + f" ({int(np.count_nonzero(bad))} dumbbells)")
+        state.cells = cells
+        state.step += 1
+        self.timings["boundary"] += time.perf_counter() - t0
+        for k, v in obs.items():
+            if not math.isfinite(v):
+                raise PolymerBlowUp(state.step - 1, f"non-finite observable {k}")
+        return obs
+
+    def _velocities_block(self, u, loc, m):
+        t0 = time.perf_counter()
+        vel = self.setup.evaluator.evaluate(u, located=loc, basis_kind="P2")
+        V, vbar = np.empty((m, 3)), np.empty((m, 3))
+        KC.relative_and_mean(vel, self.rel_scale, self.drift, V, vbar)
+        self.timings["evaluate"] += time.perf_counter() - t0
+        return V, vbar
+
+    def _equilibrium_advance_block(self, state: CoupledState, xi: np.ndarray, a: int, b: int) -> None:
+        """:meth:`_equilibrium_advance` for dumbbells a..b (after their main update)."""
+        p = self.params
+        m = b - a
+        Z = np.zeros((m, 3))
+        Qe = state.Q_eq[a:b]
+        Qn = np.empty((m, 3))
+        if p.model == "fene":
+            Qn[:] = Qe
+            KD.fene_corrector(Qn, Z, Z, self.dtau, self.b, xi, self.sqrt_dtau)
+        else:
+            KC.hookean_predictor(Qe, Z, self.dtau, xi, self.sqrt_dtau, Qn)
+        beads = np.empty((2 * m, 3))
+        KC.beads_from(state.rc[a:b], Qn, self.s, beads)
+        beads = self.setup.boundary(beads)
+        rc_shifted, Qb = np.empty((m, 3)), np.empty((m, 3))
+        KC.from_beads(beads, self.s, self.setup.xmin, self.period or 0.0, rc_shifted, Qb)
+        if p.model == "fene":
+            KC.clip_fene(Qb, self.b, 1.0 - 1e-9)
+        state.Q_eq[a:b] = Qb
+
     def step(self, state: CoupledState, rng: np.random.Generator) -> dict:
-        """Advance ``state`` in place by dt; return the observables at the start of the step."""
+        """Advance ``state`` in place by dt; return the observables at the start of the step.
+
+        With ``iterations = 1`` (Hookean Euler–Maruyama, FENE predictor–corrector on u^n) the
+        dumbbells go through in blocks of :data:`BLOCK` (:meth:`_step_blocked`): memory per
+        dumbbell is the state alone.  Fixed-point iterations (``iterations > 1``) re-solve with
+        the predicted loads of *all* dumbbells and use whole-ensemble work arrays.
+        """
+        if self.params.iterations == 1:
+            return self._step_blocked(state, rng)
+        return self._step_full(state, rng)
+
+    def _step_full(self, state: CoupledState, rng: np.random.Generator) -> dict:
+        """One step with whole-ensemble work arrays (any ``iterations``)."""
         p = self.params
         n = p.dumbbells
         loc = self.locate(state.rc, state.Q, state.cells)
