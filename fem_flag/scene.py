@@ -156,7 +156,8 @@ class FlowSpec(_Strict):
 
 class PolymerSpec(_Strict):
     """``model = "none"`` builds no polymer; ``"hookean"`` / ``"fene"`` add Brownian-dynamics
-    dumbbells two-way coupled to the flow (helix scenes, and spheroids rotating in a box).
+    dumbbells two-way coupled to the flow (helix scenes, spheroids rotating in an x-periodic box
+    or translating between walls).
     Parameters as DESIGN §1: De = λ_H ω, Gd = sqrt(3 k_BT/H) in the scene's length unit
     (1/k for the helix; the major semi-axis for the spheroid, so the reference study's
     spheroid Gd, defined with the minor semi-axis a, is this Gd divided by a),
@@ -171,8 +172,11 @@ class PolymerSpec(_Strict):
     seed: Annotated[int, Field(ge=0)] = 0
     region_radius: Positive = 2.4
     iterations: Annotated[int, Field(ge=1)] = 1
-    # equilibrium ensemble on the same noise, subtracted; biased near bodies (see README)
+    # equilibrium twins on the same (rotated) noise, subtracted from U, N, D (fem_flag.polymer.coupled)
     control_variate: bool = False
+    # each half of the dumbbells is advected by the other half's doubled flow, so no simulated
+    # dumbbell feels its own (weighted) point forces (fem_flag.polymer.coupled)
+    self_exclusion: bool = True
     checkpoint_every: Annotated[int, Field(ge=1)] | None = None
 
     @model_validator(mode="after")

@@ -183,6 +183,7 @@ def _run_dumbbells(scene: Scene, bm, out: Path | None, timings: dict):
         model=ps.model, De=ps.De, Gd=ps.Gd, gamma=ps.gamma, b=ps.b, dumbbells=ps.dumbbells, seed=ps.seed,
         dt=ts.dt, t_end=ts.t_end, region_radius=ps.region_radius, iterations=ps.iterations,
         checkpoint_every=ps.checkpoint_every, control_variate=ps.control_variate,
+        self_exclusion=ps.self_exclusion,
     )
     prepare = prepare_helix if isinstance(scene.geometry, HelixGeometry) else prepare_spheroid
     setup = prepare(scene, body_mesh=bm, solver_kind=scene.flow.solver, region_radius=ps.region_radius)

@@ -52,14 +52,18 @@ Time step (order of operations in :meth:`CoupledEngine.step`)
 --------------------------------------------------------------
 1. beads from (rc, Q̂); locate (warm start from the previous step's cells).
 2. spring forces F̂(Q̂); weighted point loads ±c F̂ spread onto the P2 load vector (exact transpose
-   of evaluation); Stokes re-solve with the factored operator (body velocity + load).
-3. observables at t_n: U = −⟨u_x⟩_lateral, torque N_x (and the control-variate solve, below).
-4. u evaluated at each bead → V̂0, v̄0 (+ frame drift α x̂ for the helix).
-5. ξ ~ N(0,1)^{N×6} from the run's numpy Generator (the only random draw of the step).
+   of evaluation), one load per half of the ensemble; one back-solve per half with the factored
+   operator, added to the base flow (body velocity, solved once): the whole flow u, and the
+   field u_g each half is advected with (self-exclusion, below).
+3. observables at t_n from u: U = −⟨u_x⟩_lateral, torque N_x (drag D for a translating body; and
+   the control-variate solve, below).
+4. u_g evaluated at each bead of half g → V̂0, v̄0 (+ frame drift α x̂ for the helix).
+5. ξ ~ N(0,1)^{N×6} from the run's numpy Generator, drawn block by block in dumbbell order (the
+   same stream as one draw; the only random numbers of a step, except fresh inflow connectors).
 6. predictor (explicit Euler–Maruyama): Q̂* = Q̂ + (V̂0 − ½F̂(Q̂))dτ + √dτ ξ_Q,
    rc* = rc + v̄0 dt + sqrt(k_BT/ζ dt) ξ_c.
 7. correctors (``n_corr = iterations`` for FENE, ``iterations − 1`` for Hookean): the j-th pass
-   evaluates a field at the latest iterate's beads — u^n for the first FENE pass, otherwise a
+   evaluates a field at the latest iterate's beads — u_g^n for the first FENE pass, otherwise a
    re-solve with the loads of the latest iterate (paper Table I fixed-point iteration) — and
    applies the trapezoidal corrector from the start-of-step state with the same noise:
    FENE Q̂' + (dτ/4)F̂(Q̂') = Q̂ + ½(V̂0 + V̂1)dτ − (dτ/4)F̂(Q̂) + √dτ ξ_Q (Öttinger's semi-implicit
@@ -74,25 +78,42 @@ Time step (order of operations in :meth:`CoupledEngine.step`)
 9. blow-up checks (NaN, connector ≥ half period, FENE overflow, bead outside the mesh) raise
    :class:`PolymerBlowUp`; t_{n+1} = (n+1) dt; checkpoint if due.
 
+Self-exclusion (``self_exclusion=True``, the default)
+----------------------------------------------------
+A simulated dumbbell carries the weight w of many real ones, so its point forces ±w H f(Q) are
+w times those of a real dumbbell, and on the mesh they induce a flow of order w H Q/(η_s h) at
+its own beads: a spurious extra relaxation of the simulated dumbbell by its own Stokeslet pair
+(a real dumbbell's own drag is already its bead friction ζ).  The ensemble is therefore split
+into two halves; each half is advected by the base flow (body, walls) plus twice the flow of
+the *other* half's loads — an unbiased estimate of the mean-field polymer flow that contains no
+dumbbell's own forces.  The observables use the whole flow (base + both halves).  Cost: two
+back-solves per step instead of one.  With ``self_exclusion=False`` every dumbbell sees the
+whole flow, its own forces included (measured on the rotating spheroid, see README).
+
 Control variate (``control_variate=True``)
 -----------------------------------------
-A parallel equilibrium ensemble of connectors Q̂_eq, started equal to Q̂, driven by the same ξ_Q
-with V̂ = 0 (no flow) and the same scheme, and placed at the main ensemble's mid-points; its beads
-get the same bounce-back/reflection (which may change Q̂_eq; the mid-point stays the main one's).
-Its loads are never applied to the flow (no coupling); they are spread and solved separately
-(one more locate, spread and back-solve per step, no body velocity) giving U_eq, N_eq (D_eq).
-Reported U_cv = U − U_eq, N_cv = N − N_eq; the main trajectory is identical with or without it.
+Equilibrium twins (rc_eq, Q̂_eq), started equal to the main dumbbells, with no flow: V̂ = 0 and
+no advection of their mid-points, the same scheme and the same bounce-back/reflection.  Twin i
+is driven by the main dumbbell i's increments rotated about the x axis by θ_twin − θ_main (the
+azimuths of the two mid-points at the start of the step), so its connector keeps tracking the
+main one in the local cylindrical frame while the main dumbbell is carried round the axis.  The
+twins' loads are never applied to the flow; they are spread and solved separately (one more
+back-solve per step, no body velocity) giving U_eq, N_eq, D_eq.  Reported U_cv = U − U_eq,
+N_cv = N − N_eq; the main trajectory is identical with or without twins.
 
-Why E[N_eq] ≈ 0, and where it is not exact: an isotropic equilibrium stress n k_BT δ gives a
-gradient force density, which only makes pressure.  The mid-points, however, are the main
-ensemble's, and bounce-back makes them depend on Q̂ ≈ Q̂_eq, so near the body the law of Q̂_eq
-given the position is slightly anisotropic: a residual bias, measured, not derived, to be small
-(rotating spheroid, De = 0.1: E[N_eq]/N0 = 0.006 ± 0.003, against a polymer effect of ≈ 0.04;
-tests/test_coupled.py checks raw and cv agree).  Two alternatives were tried and rejected:
-equilibrium beads not bounced (they enter the body, whose penalty force then carries their
-tilted loads: a bias of −35 % of the polymer effect), and an equilibrium ensemble with its own,
-unadvected mid-points (unbiased by the body's symmetry, but it decorrelates from the main one
-within λ_H and *increased* the variance: factors 0.7 (U) and 0.3 (N) at De = 0.5).
+Why E[N_eq] = 0: a rotation depending only on the past, applied to the present increment,
+leaves it a standard normal independent of the past, so the twins are exactly a quiescent
+equilibrium ensemble whatever the flow does.  Its law has every symmetry of the body, the box
+and the seeding region — the mirror z → −z for the spheroid, the two-fold (dyad) axis ŷ through
+the helix centreline, (x, y, z) → (−x, y, −z), for the helix — and both maps reverse the
+x-rotation and x-translation, so E[N_eq] = E[U_eq] = E[D_eq] = 0, up to the mesh, which is not
+exactly symmetric.  Rejected designs (measured): twins at the main mid-points without bounce-
+back (they enter the body: a bias of −35 % of the polymer effect); twins at the main mid-points
+with bounce-back (the positions depend on Q̂ ≈ Q̂_eq through the bounces: a residual bias of
+−20 %); twins at their own mid-points with unrotated noise (unbiased, but decorrelated within
+a turn: the variance *rose*, factors 0.7 for U and 0.3 for N at De = 0.5); rotated twins that
+also co-rotate rigidly with the mean angular velocity at their radius (law-preserving, no
+consistent gain).  Measured factors of the present design: README.
 
 Random numbers: one numpy Generator per run (PCG64 seeded with ``seed``), drawn in numpy; all
 kernels are element-wise, spreading is deterministic, so results do not depend on the numba thread
@@ -158,6 +179,7 @@ class PolymerParams:
     iterations: int = 1
     checkpoint_every: int | None = None
     control_variate: bool = False
+    self_exclusion: bool = True
 
     def __post_init__(self):
         def bad(name, rule):
@@ -220,7 +242,7 @@ class CoupledSetup:
     ``boundary(beads) -> beads`` applies bounce-back/reflection (x wrap is done on the mid-points);
     ``sample(n, rng) -> (n, 3)`` draws initial mid-points uniform in the seeded region of volume
     ``volume``; ``observe(u, p, load, x) -> dict`` returns the per-step observables (floats);
-    ``drift`` (3,) is added to the bead advection velocity (frame velocity).  ``recycle(rc, Q, rng)
+    ``drift`` (3,) is added to the bead advection velocity (frame velocity).  ``recycle(rc, Q, rng, s, spring)
     -> indices``, if given, acts in place on the main ensemble after the boundaries of every step
     (an outflow/inflow condition) and returns the indices of the dumbbells it replaced.
     """
@@ -444,7 +466,6 @@ def _prepare_spheroid_translation(scene, body_mesh, cache_dir, solver_kind) -> C
     if Lx <= 2 * b_major + 4 * layer:
         raise ValueError(f"geometry.box: L_x = {Lx} too short for the inflow/outflow layers")
     uB = problem.rigid_velocity(U=1.0, omega=0.0)
-    spring = scene.polymer.model, scene.polymer.b
 
     def observe(u, p, load, x):
         return {"drag": float(body_force_and_torque(problem, u, uB)[0][0])}
@@ -456,11 +477,10 @@ def _prepare_spheroid_translation(scene, body_mesh, cache_dir, solver_kind) -> C
         out, _ = bounce_spheroid(np.array(beads, dtype=np.float64, copy=True), a_minor, b_major)
         return reflect_lateral(out, (xlo, ylo, zlo), (xhi, yhi, zhi), axes=(0, 1, 2))
 
-    def recycle(rc, Q, rng):
+    def recycle(rc, Q, rng, s_len, model):
         idx = np.flatnonzero(rc[:, 0] < xlo + layer)
         if idx.size:
             rc[idx, 0] += Lx - layer
-            model = DumbbellModel(spring[0], spring[1] if spring[0] == "fene" else None)
             Q[idx] = equilibrium_sample(idx.size, model, rng)
             # a fresh connector may put a bead beyond x_max: reflect it (the layer is far upstream)
             beads = np.empty((2 * idx.size, 3))
@@ -470,8 +490,6 @@ def _prepare_spheroid_translation(scene, body_mesh, cache_dir, solver_kind) -> C
             KC.from_beads(beads, s_len, xlo, 0.0, rci, Qi)
             rc[idx], Q[idx] = rci, Qi
         return idx
-
-    s_len = scene.polymer.Gd / math.sqrt(3.0)
 
     def sample(n, rng):
         out = np.empty((0, 3))
@@ -575,6 +593,7 @@ class CoupledState:
     Q_eq: np.ndarray | None = None
     cells_eq: np.ndarray | None = None
     step: int = 0
+    rc_eq: np.ndarray | None = None
 
 
 class CoupledEngine:
@@ -600,6 +619,9 @@ class CoupledEngine:
         self.diagnostics = {"fene_clips": 0}
         n = params.dumbbells
         self._work = None  # whole-ensemble work arrays, allocated on first use (not by the blocked step)
+        # self-exclusion (module doc): two halves, each advected by the other's doubled flow
+        self.group_edges = [0, n // 2, n] if (params.self_exclusion and n >= 2) else [0, n]
+        self._base = None
 
     def _buffers(self):
         if self._work is None:
@@ -635,6 +657,7 @@ class CoupledEngine:
             self.diagnostics["fene_clips"] += int(KC.clip_fene(Q, self.b, 1.0 - 1e-9))
         state = CoupledState(rc=rc, Q=Q, cells=np.full(2 * p.dumbbells, -1, dtype=np.int64))
         if p.control_variate:
+            state.rc_eq = rc.copy()
             state.Q_eq = Q.copy()
             state.cells_eq = np.full(2 * p.dumbbells, -1, dtype=np.int64)
         return state
@@ -666,6 +689,36 @@ class CoupledEngine:
         self.timings["solve"] += time.perf_counter() - t0
         return u, p
 
+    def _group_loads(self, Q, loc):
+        """Per-group loads at located beads (whole-ensemble arrays; forces of the other groups
+        masked)."""
+        e = self.group_edges
+        if len(e) == 2:
+            return [self.load(Q, loc)]
+        n = self.params.dumbbells
+        out = []
+        t0 = time.perf_counter()
+        KD.spring_forces(Q, self.b, self._F)
+        KC.bead_loads(self._F, self.c, self._loads)
+        for g in range(len(e) - 1):
+            f = np.zeros_like(self._loads)
+            for off in (0, n):
+                f[off + e[g]:off + e[g + 1]] = self._loads[off + e[g]:off + e[g + 1]]
+            out.append(self.setup.evaluator.spread(f, located=loc, n_dofs=self.n_u, basis_kind="P2"))
+        self.timings["spring_spread"] += time.perf_counter() - t0
+        return out
+
+    def _group_velocities(self, seen, loc):
+        """V̂, v̄ at all beads, each group's beads in its own field ``seen[g]``."""
+        if len(seen) == 1:
+            return self.velocities(seen[0], loc)
+        e, n = self.group_edges, self.params.dumbbells
+        V, vbar = np.empty((n, 3)), np.empty((n, 3))
+        for g, ug in enumerate(seen):
+            Vg, vg = self.velocities(ug, loc)
+            V[e[g]:e[g + 1]], vbar[e[g]:e[g + 1]] = Vg[e[g]:e[g + 1]], vg[e[g]:e[g + 1]]
+        return V, vbar
+
     def velocities(self, u, loc):
         """V̂ (connector units per λ_H) and v̄ (+ drift) at the located beads."""
         t0 = time.perf_counter()
@@ -679,17 +732,10 @@ class CoupledEngine:
 
     # --- control variate (module doc) ----------------------------------------------------------
     def _equilibrium_observe(self, state: CoupledState) -> dict:
-        """Observables ``<key>_eq`` of the uncoupled equilibrium ensemble's loads alone (no body
+        """Observables ``<key>_eq`` of the uncoupled equilibrium twins' loads alone (no body
         velocity, no wall velocity)."""
         t0 = time.perf_counter()
-        KC.beads_from(state.rc, state.Q_eq, self.s, self._beads)
-        loc = self.setup.evaluator.locate(self._beads, cells_hint=state.cells_eq)
-        if np.any(loc.cells < 0):
-            raise PolymerBlowUp(state.step, "equilibrium-ensemble beads outside the mesh")
-        state.cells_eq = loc.cells
-        KD.spring_forces(state.Q_eq, self.b, self._F)
-        KC.bead_loads(self._F, self.c, self._loads)
-        load = self.setup.evaluator.spread(self._loads, located=loc, n_dofs=self.n_u, basis_kind="P2")
+        load = self._blocked_load(state.rc_eq, state.Q_eq, state.cells_eq, state.step, "equilibrium-twin beads")
         self.timings["control_variate"] += time.perf_counter() - t0
         u, p = self.solve(load, with_body=False)
         t0 = time.perf_counter()
@@ -697,34 +743,76 @@ class CoupledEngine:
         self.timings["control_variate"] += time.perf_counter() - t0
         return {k + "_eq": v for k, v in obs.items()}
 
-    def _equilibrium_advance(self, state: CoupledState, xi: np.ndarray) -> None:
-        """Q̂_eq by the main step's scheme with V̂ = 0 and the same ξ_Q; then its beads about the
-        main ensemble's new mid-points get the same boundaries (call after the main update)."""
+    def _equilibrium_advance_block(self, state: CoupledState, xi: np.ndarray, a: int, b: int,
+                                   theta_main: np.ndarray) -> None:
+        """Twins a..b: the main scheme with V̂ = 0 and no advection, driven by ξ rotated about x
+        by θ_twin − θ_main (``theta_main``: the main mid-points' azimuth at the start of the step),
+        then the same boundaries (bounce-back, reflection, x wrap)."""
         t0 = time.perf_counter()
         p = self.params
-        Z = np.zeros_like(state.Q_eq)
-        Qn = np.empty_like(state.Q_eq)
+        m = b - a
+        rce, Qe = state.rc_eq[a:b], state.Q_eq[a:b]
+        d = np.arctan2(rce[:, 2], rce[:, 1]) - theta_main
+        c, sn = np.cos(d), np.sin(d)
+        xr = np.empty_like(xi)
+        for j in (0, 3):  # connector and mid-point increments: x kept, (y, z) rotated
+            xr[:, j] = xi[:, j]
+            xr[:, j + 1] = c * xi[:, j + 1] - sn * xi[:, j + 2]
+            xr[:, j + 2] = sn * xi[:, j + 1] + c * xi[:, j + 2]
+        Z = np.zeros((m, 3))
+        Qn = np.empty((m, 3))
         if p.model == "fene":
-            Qn[:] = state.Q_eq
-            KD.fene_corrector(Qn, Z, Z, self.dtau, self.b, xi, self.sqrt_dtau)
+            Qn[:] = Qe
+            KD.fene_corrector(Qn, Z, Z, self.dtau, self.b, xr, self.sqrt_dtau)
         elif p.iterations == 1:
-            KC.hookean_predictor(state.Q_eq, Z, self.dtau, xi, self.sqrt_dtau, Qn)
+            KC.hookean_predictor(Qe, Z, self.dtau, xr, self.sqrt_dtau, Qn)
         else:
-            KC.hookean_corrector(state.Q_eq, Z, Z, self.dtau, xi, self.sqrt_dtau, Qn)
-        KC.beads_from(state.rc, Qn, self.s, self._beads)
-        beads = self.setup.boundary(self._beads)
-        rc_shifted = np.empty_like(state.rc)
-        KC.from_beads(beads, self.s, self.setup.xmin, self.period or 0.0, rc_shifted, state.Q_eq)
+            KC.hookean_corrector(Qe, Z, Z, self.dtau, xr, self.sqrt_dtau, Qn)
+        rcn = np.empty((m, 3))
+        KC.centre_predictor(rce, Z, self.dt, xr, self.sc, rcn)
+        beads = np.empty((2 * m, 3))
+        KC.beads_from(rcn, Qn, self.s, beads)
+        beads = self.setup.boundary(beads)
+        rcb, Qb = np.empty((m, 3)), np.empty((m, 3))
+        KC.from_beads(beads, self.s, self.setup.xmin, self.period or 0.0, rcb, Qb)
         if p.model == "fene":
-            KC.clip_fene(state.Q_eq, self.b, 1.0 - 1e-9)
+            KC.clip_fene(Qb, self.b, 1.0 - 1e-9)
+        state.rc_eq[a:b], state.Q_eq[a:b] = rcb, Qb
         self.timings["control_variate"] += time.perf_counter() - t0
 
-    # --- one step ------------------------------------------------------------------------------
     # --- blocked step (iterations = 1) ----------------------------------------------------------
-    def _blocks(self):
-        n = self.params.dumbbells
-        for a in range(0, n, BLOCK):
-            yield a, min(n, a + BLOCK)
+    def _blocks(self, lo: int = 0, hi: int | None = None):
+        hi = self.params.dumbbells if hi is None else hi
+        for a in range(lo, hi, BLOCK):
+            yield a, min(hi, a + BLOCK)
+
+    def _group_blocks(self):
+        """(group, a, b) over the blocks of every group, in order."""
+        e = self.group_edges
+        for g in range(len(e) - 1):
+            for a, b in self._blocks(e[g], e[g + 1]):
+                yield g, a, b
+
+    def base_flow(self):
+        """(u, p) of the body (and wall) velocity with no polymer load, solved once."""
+        if self._base is None:
+            self._base = self.solve(np.zeros((3, self.n_u)))
+        return self._base
+
+    def group_flows(self, loads):
+        """From the per-group loads: (u, p, load) of the whole ensemble for the observables and
+        the field each group is advected with — the base flow plus G/(G − 1) × the flow of the
+        other groups' loads (G = 1: the whole flow).  One back-solve per group."""
+        ub, pb = self.base_flow()
+        if len(loads) == 1:
+            du, dp = self.solve(loads[0], with_body=False)
+            return ub + du, pb + dp, loads[0], [ub + du]
+        parts = [self.solve(L, with_body=False) for L in loads]
+        du = sum(q[0] for q in parts)
+        dp = sum(q[1] for q in parts)
+        G = len(loads)
+        seen = [ub + (G / (G - 1)) * (du - q[0]) for q in parts]
+        return ub + du, pb + dp, sum(loads), seen
 
     def _locate_block(self, rc, Q, cells, a, b, step, what="beads"):
         """Locate the 2(b − a) beads of dumbbells a..b (hints from ``cells``, the (2N,) bead
@@ -738,13 +826,13 @@ class CoupledEngine:
             raise PolymerBlowUp(step, f"{int(np.count_nonzero(loc.cells < 0))} {what} outside the mesh")
         return beads, loc
 
-    def _blocked_load(self, rc, Q, cells, step, what="beads"):
-        """Σ over blocks of the spread weighted spring forces (fixed block order: the sum does not
-        depend on the thread count); ``cells`` is updated in place with the located cells."""
+    def _blocked_load(self, rc, Q, cells, step, what="beads", lo: int = 0, hi: int | None = None):
+        """Σ over the blocks of dumbbells lo..hi of the spread weighted spring forces (fixed block
+        order: the sum does not depend on the thread count); ``cells`` is updated in place."""
         t0 = time.perf_counter()
         n = self.params.dumbbells
         load = np.zeros((3, self.n_u))
-        for a, b in self._blocks():
+        for a, b in self._blocks(lo, hi):
             _, loc = self._locate_block(rc, Q, cells, a, b, step, what)
             cells[a:b], cells[n + a:n + b] = loc.cells[: b - a], loc.cells[b - a:]
             F = np.empty((b - a, 3))
@@ -760,31 +848,28 @@ class CoupledEngine:
         p = self.params
         n = p.dumbbells
         cells = state.cells.copy()
-        load = self._blocked_load(state.rc, state.Q, cells, state.step)
-        u, pres = self.solve(load)
+        e = self.group_edges
+        loads = [self._blocked_load(state.rc, state.Q, cells, state.step, lo=e[g], hi=e[g + 1])
+                 for g in range(len(e) - 1)]
+        u, pres, load, seen = self.group_flows(loads)
         t0 = time.perf_counter()
         obs = self.setup.observe(u, pres, load, (state, self))
         self.timings["observe"] += time.perf_counter() - t0
         if p.control_variate:
-            t0 = time.perf_counter()
-            load_eq = self._blocked_load(state.rc, state.Q_eq, state.cells_eq, state.step,
-                                         "equilibrium-ensemble beads")
-            self.timings["control_variate"] += time.perf_counter() - t0
-            u_eq, p_eq = self.solve(load_eq, with_body=False)
-            o_eq = (self.setup.cv_observe or self.setup.observe)(u_eq, p_eq, load_eq, None)
-            obs.update({k + "_eq": v for k, v in o_eq.items()})
+            obs.update(self._equilibrium_observe(state))
         hp = self.period / self.s if self.period else 0.0
         reasons = {1: "non-finite bead state", 2: "connector longer than the period", 3: "FENE overflow |Q| >= Q_m"}
         fene = p.model == "fene"
-        for a, b in self._blocks():
+        for g, a, b in self._group_blocks():
             m = b - a
             t0 = time.perf_counter()
             _, loc = self._locate_block(state.rc, state.Q, cells, a, b, state.step)
             self.timings["locate"] += time.perf_counter() - t0
-            V0, vbar0 = self._velocities_block(u, loc, m)
+            V0, vbar0 = self._velocities_block(seen[g], loc, m)
             xi = rng.standard_normal((m, 6))
             t0 = time.perf_counter()
             rc0, Q0 = state.rc[a:b], state.Q[a:b]
+            theta0 = np.arctan2(rc0[:, 2], rc0[:, 1]) if p.control_variate else None
             Qp, rcp = np.empty((m, 3)), np.empty((m, 3))
             if fene:
                 KD.fene_predictor(Q0, V0, self.dtau, self.b, xi, self.sqrt_dtau, Qp)
@@ -802,7 +887,7 @@ class CoupledEngine:
                     if np.any(loc1.cells < 0):
                         raise PolymerBlowUp(state.step, "predicted beads outside the mesh")
                 self.timings["locate"] += time.perf_counter() - t0
-                V1, vbar1 = self._velocities_block(u, loc1, m)
+                V1, vbar1 = self._velocities_block(seen[g], loc1, m)
                 t0 = time.perf_counter()
                 Qp = Q0.copy()
                 KD.fene_corrector(Qp, V0, V1, self.dtau, self.b, xi, self.sqrt_dtau)
@@ -821,14 +906,12 @@ class CoupledEngine:
                 self.diagnostics["fene_clips"] += int(KC.clip_fene(Qn, self.b, 1.0 - 1e-9))
             state.rc[a:b], state.Q[a:b] = rcn, Qn
             if p.control_variate:
-                self._equilibrium_advance_block(state, xi, a, b)
+                self._equilibrium_advance_block(state, xi, a, b, theta0)
             self.timings["boundary"] += time.perf_counter() - t0
         t0 = time.perf_counter()
         if self.setup.recycle is not None:
-            recycled = self.setup.recycle(state.rc, state.Q, rng)
+            recycled = self.setup.recycle(state.rc, state.Q, rng, self.s, self.params.spring)
             self.diagnostics["recycled"] = self.diagnostics.get("recycled", 0) + int(recycled.size)
-            if p.control_variate and recycled.size:  # fresh equilibrium connectors: twins restart equal
-                state.Q_eq[recycled] = state.Q[recycled]
         bad = KC.bad_state(state.rc, state.Q, hp, self.b)
         if bad.any():
             raise PolymerBlowUp(state.step, reasons[int(bad.max())] + f" ({int(np.count_nonzero(bad))} dumbbells)")
@@ -847,27 +930,6 @@ class CoupledEngine:
         KC.relative_and_mean(vel, self.rel_scale, self.drift, V, vbar)
         self.timings["evaluate"] += time.perf_counter() - t0
         return V, vbar
-
-    def _equilibrium_advance_block(self, state: CoupledState, xi: np.ndarray, a: int, b: int) -> None:
-        """:meth:`_equilibrium_advance` for dumbbells a..b (after their main update)."""
-        p = self.params
-        m = b - a
-        Z = np.zeros((m, 3))
-        Qe = state.Q_eq[a:b]
-        Qn = np.empty((m, 3))
-        if p.model == "fene":
-            Qn[:] = Qe
-            KD.fene_corrector(Qn, Z, Z, self.dtau, self.b, xi, self.sqrt_dtau)
-        else:
-            KC.hookean_predictor(Qe, Z, self.dtau, xi, self.sqrt_dtau, Qn)
-        beads = np.empty((2 * m, 3))
-        KC.beads_from(state.rc[a:b], Qn, self.s, beads)
-        beads = self.setup.boundary(beads)
-        rc_shifted, Qb = np.empty((m, 3)), np.empty((m, 3))
-        KC.from_beads(beads, self.s, self.setup.xmin, self.period or 0.0, rc_shifted, Qb)
-        if p.model == "fene":
-            KC.clip_fene(Qb, self.b, 1.0 - 1e-9)
-        state.Q_eq[a:b] = Qb
 
     def step(self, state: CoupledState, rng: np.random.Generator) -> dict:
         """Advance ``state`` in place by dt; return the observables at the start of the step.
@@ -888,15 +950,15 @@ class CoupledEngine:
         loc = self.locate(state.rc, state.Q, state.cells)
         if np.any(loc.cells < 0):
             raise PolymerBlowUp(state.step, f"{int(np.count_nonzero(loc.cells < 0))} beads outside the mesh")
-        load = self.load(state.Q, loc)
-        u, pres = self.solve(load)
+        u, pres, load, seen = self.group_flows(self._group_loads(state.Q, loc))
         t0 = time.perf_counter()
         obs = self.setup.observe(u, pres, load, (state, self))
         self.timings["observe"] += time.perf_counter() - t0
         if p.control_variate:
             obs.update(self._equilibrium_observe(state))
+            theta0 = np.arctan2(state.rc[:, 2], state.rc[:, 1])
 
-        V0, vbar0 = self.velocities(u, loc)
+        V0, vbar0 = self._group_velocities(seen, loc)
         xi = rng.standard_normal((n, 6))
 
         t0 = time.perf_counter()
@@ -917,10 +979,10 @@ class CoupledEngine:
                 if np.any(loc1.cells < 0):
                     raise PolymerBlowUp(state.step, "predicted beads outside the mesh")
             if p.model == "fene" and j == 0:
-                u1 = u
+                seen1 = seen
             else:
-                u1, _ = self.solve(self.load(Qp if p.model == "hookean" else _ball(Qp, self.b), loc1))
-            V1, vbar1 = self.velocities(u1, loc1)
+                seen1 = self.group_flows(self._group_loads(Qp if p.model == "hookean" else _ball(Qp, self.b), loc1))[3]
+            V1, vbar1 = self._group_velocities(seen1, loc1)
             t0 = time.perf_counter()
             Qn = np.empty_like(state.Q)
             if p.model == "fene":
@@ -945,7 +1007,7 @@ class CoupledEngine:
             self.diagnostics["fene_clips"] += int(KC.clip_fene(state.Q, self.b, 1.0 - 1e-9))
         recycled = None
         if self.setup.recycle is not None:
-            recycled = self.setup.recycle(state.rc, state.Q, rng)
+            recycled = self.setup.recycle(state.rc, state.Q, rng, self.s, self.params.spring)
             self.diagnostics["recycled"] = self.diagnostics.get("recycled", 0) + int(recycled.size)
         hp = self.period / self.s if self.period else 0.0
         bad = KC.bad_state(state.rc, state.Q, hp, self.b)
@@ -955,9 +1017,7 @@ class CoupledEngine:
                       3: "FENE overflow |Q| >= Q_m"}[code]
             raise PolymerBlowUp(state.step, reason + f" ({int(np.count_nonzero(bad))} dumbbells)")
         if p.control_variate:
-            self._equilibrium_advance(state, xi)
-            if recycled is not None and recycled.size:  # fresh equilibrium connectors: twins restart equal
-                state.Q_eq[recycled] = state.Q[recycled]
+            self._equilibrium_advance_block(state, xi, 0, n, theta0)
         state.cells = loc.cells
         state.step += 1
         self.timings["boundary"] += time.perf_counter() - t0
@@ -1130,7 +1190,7 @@ def run_coupled(scene, params: PolymerParams, progress: bool = True, checkpoint=
         st = ck["state"]
         state = CoupledState(rc=np.ascontiguousarray(st["rc"]), Q=np.ascontiguousarray(st["Q"]),
                              cells=np.ascontiguousarray(st["cells"]), Q_eq=st.get("Q_eq"),
-                             cells_eq=st.get("cells_eq"), step=ck["step"])
+                             cells_eq=st.get("cells_eq"), rc_eq=st.get("rc_eq"), step=ck["step"])
         eng.diagnostics.update(ck["meta"].get("diagnostics", {}))
         rng = restore_generator(ck["rng_state"])
         series = {k: list(v) for k, v in ck["series"].items()}
@@ -1145,7 +1205,7 @@ def run_coupled(scene, params: PolymerParams, progress: bool = True, checkpoint=
         return write_checkpoint(
             checkpoint, step=state.step, t=state.step * params.dt,
             state={"rc": state.rc, "Q": state.Q, "cells": state.cells, "Q_eq": state.Q_eq,
-                   "cells_eq": state.cells_eq},
+                   "cells_eq": state.cells_eq, "rc_eq": state.rc_eq},
             series=series, rng_state=rng.bit_generator.state,
             meta={"params": meta, "diagnostics": eng.diagnostics})
 
@@ -1188,7 +1248,7 @@ def run_coupled(scene, params: PolymerParams, progress: bool = True, checkpoint=
         newtonian=dict(setup.newtonian),
         quasi_steady=quasi_steady(out_series) if out_series["t"].size else {},
         timings=timings,
-        state={"rc": state.rc, "Q": state.Q, "Q_eq": state.Q_eq, "cells": state.cells,
+        state={"rc": state.rc, "Q": state.Q, "Q_eq": state.Q_eq, "rc_eq": state.rc_eq, "cells": state.cells,
                "step": state.step, "t": state.step * params.dt},
         params=asdict(params),
         diagnostics=dict(eng.diagnostics),
