@@ -420,3 +420,14 @@ def test_translating_spheroid_inflow_outflow(tmp_path):
     vol = np.array([9.0, 9.0, 9.0 - half_body, 9.0 - half_body, 9.0, 9.0])
     expect = 3000 * vol / vol.sum()
     assert np.all(np.abs(h - expect) < 5 * np.sqrt(expect * (1 - vol / vol.sum()))), (h, expect)
+
+
+def test_translating_spheroid_scene_runs_through_the_runner(tmp_path):
+    # the scene path: [polymer] on a translating spheroid reports D0 and D/D0 (γ = 0: exactly 1)
+    from fem_flag import run
+
+    scene = scene_from_dict({**TRANSLATION, "polymer": {"model": "hookean", "De": 0.2, "Gd": 0.2, "gamma": 0.0,
+                                                        "dumbbells": 1000, "seed": 1},
+                             "time": {"dt": 0.05, "t_end": 0.5}})
+    o = run(scene, cache_dir=tmp_path).observables
+    assert o["D0"] > 0 and abs(o["D_over_D0"] - 1.0) < 1e-12 and "N_over_N0" not in o
