@@ -275,9 +275,16 @@ def test_mesh_projection_conserves_the_ensemble_totals(helix):
     ms.add(st.rc, st.Q, 0.1)
     f = ms.fields()
     mass = ms.mass
-    assert math.isclose(mass @ f["polymer_density"], helix.volume, rel_tol=1e-10)
+    # body-interior vertices are reported NaN, but mid-points of dumbbells straddling the thin
+    # filament do fall in body cells: their share is put back from the raw sums for the totals
+    solid = ms.solid
+    assert solid.any() and np.all(np.isnan(f["polymer_density"][solid]))
+    dens = np.where(solid, ms.sums[0] / np.where(mass > 0, mass, 1.0) / ms.snapshots / ms.n_sim, f["polymer_density"])
+    assert math.isclose(mass @ dens, helix.volume, rel_tol=1e-10)
     QF = st.Q.T @ st.Q - n * np.eye(3)  # Hookean: F = Q
-    total = (mass @ f["tau_p"]) * ms.n_sim * 1.0
+    tau_full = np.where(solid[:, None], (ms.sums[1:7] / np.where(mass > 0, mass, 1.0)).T / ms.snapshots
+                        / (ms.n_sim * 1.0), f["tau_p"])
+    total = (mass @ tau_full) * ms.n_sim * 1.0
     assert np.allclose(total[:3], np.diag(QF), rtol=1e-10, atol=1e-10 * n)
     assert np.allclose(total[3:], [QF[0, 1], QF[0, 2], QF[1, 2]], rtol=1e-10, atol=1e-10 * n)
     # periodic twins carry one value
@@ -286,7 +293,8 @@ def test_mesh_projection_conserves_the_ensemble_totals(helix):
     assert twins.size > 0
     for j in twins[:20]:
         rows = P[:, j].nonzero()[0]
-        assert np.ptp(f["polymer_density"][rows]) == 0.0
+        v = f["polymer_density"][rows]
+        assert np.all(np.isnan(v)) or np.ptp(v) == 0.0
 
 
 def test_helix_candidate_prefilter_is_exact():

@@ -113,14 +113,19 @@ class MeshStructure:
     (τ_p = n (Q F − δ)/(n_sim De) in spring units).  Resolution is that of the mesh: dumbbells
     closer than a cell to the body are smeared over it.
 
+    Vertices inside the body (touching no fluid cell) carry NaN: no dumbbell lives there, and the
+    lumped mass would otherwise turn the smear of surface dumbbells into spurious values.
+
     Parameters
     ----------
     problem : StokesProblem (its P1 pressure basis and periodic map)
     evaluator : PointEvaluator of the same mesh
     volume : seeded volume V; n_dumbbells : N; De : Deborah number; b : FENE b (inf: Hookean)
+    body_cells : cells of the body (default: the mesh's ``body`` subdomain, if any)
     """
 
-    def __init__(self, problem, evaluator, *, volume: float, n_dumbbells: int, De: float, b: float = np.inf):
+    def __init__(self, problem, evaluator, *, volume: float, n_dumbbells: int, De: float, b: float = np.inf,
+                 body_cells=None):
         from skfem import LinearForm, asm
 
         @LinearForm
@@ -132,6 +137,13 @@ class MeshStructure:
         self.n_sim = n_dumbbells / volume
         self.De, self.b = float(De), float(b)
         self.sums = np.zeros((8, self.mass.size))
+        mesh = problem.pbasis.mesh
+        if body_cells is None:
+            body_cells = (getattr(mesh, "subdomains", None) or {}).get("body", [])
+        fluid = np.ones(mesh.t.shape[1], dtype=bool)
+        fluid[np.asarray(body_cells, dtype=np.int64)] = False
+        self.solid = np.ones(mesh.p.shape[1], dtype=bool)
+        self.solid[np.unique(mesh.t[:, fluid])] = False
         self.snapshots = 0
         self.times: list = []
         self._cells = None
@@ -166,6 +178,7 @@ class MeshStructure:
         P = self.problem.Pp
         red = (self.sums @ P) / (P.T @ self.mass)[None, :]
         full = (P @ red.T).T / self.snapshots
+        full[:, self.solid[: full.shape[1]]] = np.nan
         tau = full[1:7] / (self.n_sim * self.De)
         return {"polymer_density": full[0] / self.n_sim, "tau_p": np.ascontiguousarray(tau.T),
                 "tau_p_trace": tau[0] + tau[1] + tau[2], "tau_p_n1": full[7] / (self.n_sim * self.De)}
