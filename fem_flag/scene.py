@@ -155,7 +155,8 @@ class FlowSpec(_Strict):
 
 
 class PolymerSpec(_Strict):
-    """``model = "none"`` builds no polymer; ``"hookean"`` / ``"fene"`` add Brownian-dynamics
+    """``model = "none"`` builds no polymer; ``"oldroyd-b"`` solves the Oldroyd-B continuum
+    (De, gamma; helix and rotating-spheroid scenes); ``"hookean"`` / ``"fene"`` add Brownian-dynamics
     dumbbells two-way coupled to the flow (helix scenes, spheroids rotating in an x-periodic box
     or translating between walls).
     Parameters as DESIGN §1: De = λ_H ω, Gd = sqrt(3 k_BT/H) in the scene's length unit
@@ -181,12 +182,15 @@ class PolymerSpec(_Strict):
 
     @model_validator(mode="after")
     def _check(self):
-        if self.model == "oldroyd-b":
-            raise ValueError(
-                "polymer.model = 'oldroyd-b' is not available in scenes yet (the library solver is "
-                "fem_flag.polymer.oldroyd); allowed: 'none', 'hookean', 'fene'"
-            )
         set_keys = self.model_fields_set - {"model"}
+        if self.model == "oldroyd-b":
+            if self.De is None:
+                raise ValueError("polymer.De is required for polymer.model = 'oldroyd-b'")
+            extra = set_keys - {"De", "gamma"}
+            if extra:
+                raise ValueError(f"polymer.{sorted(extra)[0]}: not a parameter of the Oldroyd-B continuum "
+                                 "(it takes De and gamma)")
+            return self
         if self.model == "none":
             if set_keys:
                 raise ValueError(f"polymer.{sorted(set_keys)[0]} given but polymer.model = 'none': a Newtonian scene builds no polymer")
@@ -256,6 +260,16 @@ class Scene(_Strict):
                     f"polymer.region_radius = {self.polymer.region_radius} must be in (minor semi-axis, half the box side] "
                     f"= ({g.semi_axes[1]:.4g}, {min(g.box[1], g.box[2]) / 2:.4g}]"
                 )
+        elif self.polymer.model == "oldroyd-b":
+            g = self.geometry
+            if g.kind == "spheroid" and (g.motion != "rotation" or g.outer != "box"):
+                raise ValueError("polymer.model = 'oldroyd-b': spheroid scenes are built for motion = 'rotation' "
+                                 "in outer = 'box' (a translating body needs a stress inflow condition)")
+            if g.kind == "helix" and (self.flow.lateral_boundary != "zero-gradient" or g.shift):
+                raise ValueError("polymer.model = 'oldroyd-b': helix scenes need flow.lateral_boundary = "
+                                 "'zero-gradient' and geometry.shift = 0 (force-free U, the helix frame)")
+            if self.time is None:
+                raise ValueError("time: polymer.model = 'oldroyd-b' needs [time] dt and t_end")
         elif self.polymer.model in ("hookean", "fene"):
             if self.flow.lateral_boundary != "zero-gradient":
                 raise ValueError("flow.lateral_boundary must be 'zero-gradient' for dumbbell helix scenes (force-free U)")

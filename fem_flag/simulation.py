@@ -257,6 +257,86 @@ def _run_dumbbells(scene: Scene, bm, out: Path | None, timings: dict):
     return problem, solver, obs, fields, res.series, polymer, structure
 
 
+def _run_oldroyd(scene: Scene, bm, timings: dict):
+    """Oldroyd-B continuum (fem_flag.polymer.oldroyd, DEVSS-G/SUPG, BDF2) on a helix scene (torque,
+    force-free U) or a rotating-spheroid scene (torque), from rest at t = 0.
+
+    η_s = 1, η_p = γ, λ = De (time unit 1/ω).  The held rotation ω = 1 about x with zero-gradient
+    sides, as the Newtonian core; for the helix the stress is advected in the helix frame, with
+    u + α x̂ (α = cos φ, DESIGN §2; the dumbbells use the same drift).  N0, U0 come from the core's
+    Newtonian solve of the same mesh (equal to the Oldroyd-B solver's at γ = 0: tested).  Every
+    step records t, U, N and the minimum conformation eigenvalue; loss of positive definiteness stops
+    the run with a named reason (:class:`~fem_flag.errors.PolymerBlowUp`).
+    """
+    from .errors import PolymerBlowUp
+    from .fem.observables import boundary_weights
+    from .polymer.coupled import quasi_steady
+    from .polymer.oldroyd import OldroydBSolver, ViscoelasticBreakdown
+
+    g, ps, ts = scene.geometry, scene.polymer, scene.time
+    helix = isinstance(g, HelixGeometry)
+    t0 = time.perf_counter()
+    problem = operator(scene, bm)
+    solver = make_solver(problem, scene.flow.solver)
+    uB = problem.rigid_velocity(U=0.0, omega=1.0)
+    u0, _ = problem.expand(solver.solve(problem.rhs(body_velocity=uB)))
+    newt = {"N0": float(body_force_and_torque(problem, u0, uB)[1][0])}
+    a_lat = boundary_weights(problem, lateral_facets(bm)) if helix else None
+    if helix:
+        newt["U0"] = float(-(a_lat @ u0[0]))
+    timings["newtonian"] = time.perf_counter() - t0
+
+    t0 = time.perf_counter()
+    ob = OldroydBSolver(
+        bm.mesh, eta_s=1.0, eta_p=ps.gamma, lam=ps.De, body_cells=bm.mesh.subdomains["body"],
+        body_velocity=lambda x: np.array([0.0 * x[0], -x[2], x[1]]), penalty=scene.flow.penalty,
+        period=bm.period, order=2, advection_drift=[math.cos(g.phi), 0.0, 0.0] if helix else None,
+    )
+    timings["oldroyd_setup"] = time.perf_counter() - t0
+    series: dict = {"t": [], "torque": [], "min_eigenvalue": []}
+    if helix:
+        series["U"] = []
+
+    def record(sol):
+        series["t"].append(sol.time)
+        series["torque"].append(float(-sol.torque("body")[0]))  # the body on the fluid, as the core
+        series["min_eigenvalue"].append(sol.monitor.min_eig[-1])
+        if helix:
+            series["U"].append(float(-(a_lat @ sol.u[0])))
+
+    t0 = time.perf_counter()
+    n_steps = int(round(ts.t_end / ts.dt))
+    try:
+        from tqdm import tqdm
+
+        with tqdm(total=n_steps, desc="Oldroyd-B", unit="step", mininterval=1.0) as bar:
+            ob.run(ts.t_end, ts.dt, monitor_every=1, callback=lambda sol: (record(sol), bar.update(1)))
+    except ViscoelasticBreakdown as e:
+        raise PolymerBlowUp(ob.steps, f"Oldroyd-B: {e}") from None
+    timings["time_loop"] = time.perf_counter() - t0
+    out = {k: np.asarray(v, dtype=float) for k, v in series.items()}
+    out["N_over_N0"] = out["torque"] / newt["N0"]
+    if helix:
+        out["U_over_U0"] = out["U"] / newt["U0"]
+    qs = quasi_steady({k: v for k, v in out.items() if k != "min_eigenvalue"})
+    obs = dict(newt)
+    for k in ("U", "torque", "U_over_U0", "N_over_N0"):
+        if k in qs:
+            obs[k] = qs[k]["mean"]
+            obs[k + "_se"] = qs[k]["se"]  # time fluctuation of a deterministic run: ~0 once steady
+    obs["averaging_window"] = qs["window"]
+    obs["min_conformation_eigenvalue"] = float(out["min_eigenvalue"].min())
+    nv = bm.mesh.p.shape[1]
+    tau = ob.tau[:, :, :nv] / (ps.gamma if ps.gamma > 0 else 1.0)  # P1 stress: vertex dofs; by η_p ω
+    fields = {"u": ob.u, "p": ob.p,
+              "tau_p": np.stack([tau[0, 0], tau[1, 1], tau[2, 2], tau[0, 1], tau[0, 2], tau[1, 2]], axis=1),
+              "tau_p_trace": tau[0, 0] + tau[1, 1] + tau[2, 2]}
+    polymer = {"model": "oldroyd-b", "De": ps.De, "gamma": ps.gamma, "quasi_steady": qs,
+               "solver": {"steps": ob.steps, "stress_factorizations": ob.stress_factorizations,
+                          "gmres_iterations": ob.gmres_iterations, "timings": dict(ob.timings)}}
+    return problem, solver, obs, fields, out, polymer, None
+
+
 def run(scene: Scene | str | Path, out: Path | str | None = None, cache_dir: Path | None = None) -> RunResult:
     """Run a scene and, when ``out`` is given, write results.json, VTU and PNG there.
 
@@ -279,6 +359,8 @@ def run(scene: Scene | str | Path, out: Path | str | None = None, cache_dir: Pat
     series = polymer = structure = None
     if scene.polymer.model in ("hookean", "fene"):
         problem, solver, obs, fields, series, polymer, structure = _run_dumbbells(scene, bm, out, timings)
+    elif scene.polymer.model == "oldroyd-b":
+        problem, solver, obs, fields, series, polymer, structure = _run_oldroyd(scene, bm, timings)
     else:
         t0 = time.perf_counter()
         problem = operator(scene, bm)

@@ -235,3 +235,65 @@ def test_cylinder_newtonian_drag_converges():
     # measured 0.32, 0.083, 0.023
     assert abs(K[-1] - 132.358) < 0.05
     assert abs(K[-2] - 132.358) / abs(K[-1] - 132.358) > 3  # second order in h
+
+
+def test_advection_drift_carries_the_stress():
+    # With u ≈ 0 (η_p and the stress ~1e-9 drive no flow) and a drift d, the constitutive equation
+    # is λ(∂τ/∂t + d·∇τ) + τ = 0: a stress bump moves at d and decays as e^{−t/λ}.  Checked on a
+    # periodic strip: the circular centroid of τ_xx after t = 1 sits at x0 + d t to 1 % of the period
+    # (SUPG and BDF2 diffuse the bump but keep its centre; the grid spacing is 1/48), the peak
+    # decayed by about e^{−1} (within 25 %: the same diffusion flattens it).
+    m = MeshTri.init_tensor(np.linspace(0, 1, 49), np.linspace(0, 0.25, 4))
+    m = m.with_boundaries({"bottom": lambda x: np.isclose(x[1], 0), "top": lambda x: np.isclose(x[1], 0.25)})
+    d = 0.2
+    s = OldroydBSolver(m, eta_s=1.0, eta_p=1e-9, lam=1.0, period=1.0, order=2,
+                       dirichlet={"bottom": [0.0, 0.0], "top": [0.0, 0.0]}, advection_drift=[d, 0.0])
+    x = s.sb.doflocs[0]
+    bump = 1e-9 * np.exp(-0.5 * ((x - 0.3) / 0.06) ** 2)
+    w = np.asarray(s.Ps.sum(axis=0)).ravel()
+    s.tau_r[0] = (s.Ps.T @ bump) / w
+    s.run(1.0, 0.01, monitor_every=50)
+    txx = s.tau[0, 0]
+    ang = np.angle(np.sum(txx * np.exp(2j * np.pi * x)))
+    centre = (ang / (2 * np.pi)) % 1.0
+    assert abs(centre - (0.3 + d)) < 0.01, centre
+    assert np.exp(-1) * 0.75 < txx.max() / 1e-9 < np.exp(-1) * 1.25, txx.max()
+    assert np.abs(s.u).max() < 1e-7
+
+
+# --------------------------------------------------------------------------- scenes
+OB_HELIX = {"geometry": {"kind": "helix", "filament_radius": 0.2, "lateral_size": 6.0},
+            "mesh": {"h_body": 0.1, "h_far": 1.0}}
+
+
+@pytest.fixture(scope="module")
+def ob_cache(tmp_path_factory):
+    return tmp_path_factory.mktemp("meshes")
+
+
+def _ob_scene(gamma, De, dt, t_end):
+    from fem_flag.scene import scene_from_dict
+
+    return scene_from_dict({**OB_HELIX, "polymer": {"model": "oldroyd-b", "De": De, "gamma": gamma},
+                            "time": {"dt": dt, "t_end": t_end}})
+
+
+def test_oldroyd_scene_without_polymer_is_the_newtonian_core(ob_cache):
+    # γ = 0: the Oldroyd-B solver's momentum operator is the core's Stokes operator (same P2/P1,
+    # penalty, periodic merging), so N/N0 and U/U0 are 1 to the round-off of two factorizations
+    from fem_flag import run
+
+    o = run(_ob_scene(0.0, 0.5, 0.05, 0.1), cache_dir=ob_cache).observables
+    assert abs(o["N_over_N0"] - 1) < 1e-9 and abs(o["U_over_U0"] - 1) < 1e-9, o
+    assert o["min_conformation_eigenvalue"] == 1.0
+
+
+def test_oldroyd_scene_small_de_is_newtonian_with_total_viscosity(ob_cache):
+    # De = 0.01, averaged over t = 5–10 λ: a Newtonian fluid of viscosity 1 + γ everywhere, so the
+    # held torque scales by 1 + γ and the force-free speed is unchanged.  Measured deviations 2e-5
+    # (N) and 8e-5 (U): the DEVSS-G/P1 stress differs from η_p(∇u + ∇uᵀ) at O(h²) and the start-up
+    # transient has decayed to e^{−5} at the window's start; bound 1e-3.
+    from fem_flag import run
+
+    o = run(_ob_scene(0.05, 0.01, 0.01, 0.1), cache_dir=ob_cache).observables
+    assert abs(o["N_over_N0"] - 1.05) < 1e-3 and abs(o["U_over_U0"] - 1) < 1e-3, o

@@ -96,7 +96,11 @@ POLY_BAD = [
     ({"geometry": HELIX, "flow": {"lateral_boundary": "no-slip"}, "polymer": {"model": "hookean", "De": 1.0, "Gd": 0.5}},
      "zero-gradient"),
     ({"geometry": HELIX, "polymer": {"model": "hookean", "De": 1.0, "Gd": 0.5, "region_radius": 9.0}}, "region_radius"),
-    ({"geometry": HELIX, "polymer": {"model": "oldroyd-b"}}, "not available in scenes"),
+    ({"geometry": HELIX, "polymer": {"model": "oldroyd-b"}}, "polymer.De is required"),
+    ({"geometry": HELIX, "polymer": {"model": "oldroyd-b", "De": 1.0, "Gd": 0.5}}, "polymer.Gd: not a parameter"),
+    ({"geometry": HELIX, "polymer": {"model": "oldroyd-b", "De": 1.0}}, "needs [time]"),
+    ({"geometry": {**SPHEROID, "motion": "translation", "box": [12, 5, 5]}, "flow": {"lateral_boundary": "no-slip"},
+      "polymer": {"model": "oldroyd-b", "De": 1.0}, "time": {"dt": 0.1, "t_end": 1.0}}, "motion = 'rotation'"),
 ]
 
 

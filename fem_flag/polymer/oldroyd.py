@@ -275,6 +275,12 @@ class OldroydBSolver:
         iterations to reach ``stress_rtol`` (measured: ~3 iterations per step
         at dt = 0.0025, one LU per run; 3-D LU with fill costs 10–20× a 2-D
         one).  'auto' = 'gmres'.
+    advection_drift : array (dim,), optional
+        Constant velocity added to u in the stress advection u·∇τ (and in the SUPG
+        weight) only: the frame velocity when the equations are solved in a frame
+        moving with −drift relative to the one u is written in (the helix frame,
+        DESIGN §2: the shape is steady there).  ∇u, and so the upper-convected
+        terms, are unchanged by a uniform drift.
     natural_bc : 'solvent' or 'total'
         On boundaries without Dirichlet data: 'solvent' (default) imposes
         (η_s+α)∂u/∂n − p n = 0 (polymer traction passed through: fully
@@ -307,6 +313,7 @@ class OldroydBSolver:
         stress_solver: str = "auto",
         stress_rtol: float = 1e-10,
         stress_maxiter: int = 20,
+        advection_drift=None,
     ):
         if log_conformation:
             raise NotImplementedError(
@@ -328,6 +335,9 @@ class OldroydBSolver:
         else:
             raise TypeError(f"mesh must be a linear MeshTri or MeshTet, got {type(mesh).__name__}")
         self.eta_s, self.eta_p, self.lam = float(eta_s), float(eta_p), float(lam)
+        self.advection_drift = np.zeros(dim) if advection_drift is None else np.asarray(advection_drift, float)
+        if self.advection_drift.shape != (dim,):
+            raise ValueError(f"advection_drift must have length {dim}, got {self.advection_drift.shape}")
         self.alpha = float(eta_p if alpha is None else alpha)
         if self.eta_s + self.alpha <= 0:
             raise ValueError("eta_s + alpha must be > 0")
@@ -598,7 +608,7 @@ class OldroydBSolver:
     def _assemble_stress(self, u_r, G_r, a0, hist_r, dt):
         """Matrix and right-hand side of the linear stress equation."""
         lam, dim, nc = self.lam, self.dim, self.ncomp
-        uq = self._at_quad_u(u_r)  # (dim, ne, nq)
+        uq = self._at_quad_u(u_r) + self.advection_drift[:, None, None]  # advecting velocity (dim, ne, nq)
         Gq = self._at_quad_s(G_r)  # (dim, dim, ne, nq)
         phi, dphi, dx = self._phi, self._dphi, self._dx
         adv = np.einsum("deq,ideq->ieq", uq, dphi)  # u·∇φ_i
