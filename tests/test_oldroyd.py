@@ -297,3 +297,18 @@ def test_oldroyd_scene_small_de_is_newtonian_with_total_viscosity(ob_cache):
 
     o = run(_ob_scene(0.05, 0.01, 0.01, 0.1), cache_dir=ob_cache).observables
     assert abs(o["N_over_N0"] - 1.05) < 1e-3 and abs(o["U_over_U0"] - 1) < 1e-3, o
+
+
+def test_oldroyd_scene_breakdown_stops_with_a_named_reason(ob_cache):
+    # De = 20, γ = 1 with dt = 0.25 on the coarse helix loses the positive-definite conformation
+    # within a few steps (measured: step 5, min eig −0.2): the run stops with that reason as a
+    # PolymerBlowUp (CLI exit 3), not with NaNs
+    from fem_flag import run
+    from fem_flag.errors import PolymerBlowUp
+    from fem_flag.scene import scene_from_dict
+
+    scene = scene_from_dict({**OB_HELIX, "polymer": {"model": "oldroyd-b", "De": 20.0, "gamma": 1.0},
+                             "time": {"dt": 0.25, "t_end": 5.0}})
+    with pytest.raises(PolymerBlowUp) as e:
+        run(scene, cache_dir=ob_cache)
+    assert "positive definiteness" in e.value.reason and e.value.step >= 1

@@ -123,9 +123,11 @@ def write_outputs(result, out: Path) -> dict:
 
             files["png"] = cross_section_png(result, out / "cross_section.png")
             if "tau_p_trace" in result.fields:
+                continuum = (result.polymer or {}).get("model") == "oldroyd-b"
                 files["png_tau_p_trace"] = cross_section_png(
                     result, out / "tau_p_trace.png", scalar="tau_p_trace",
-                    label="tr(tau_p)/(eta_p omega), time-averaged, projected on the mesh")
+                    label="tr(tau_p)/(eta_p omega) " + ("at t_end (Oldroyd-B)" if continuum
+                                                        else "time-averaged, projected on the mesh"))
             if result.structure is not None:
                 st = result.structure
                 labels = {"trace": "tr(tau_p)", "n1": "tau_tt - tau_rr", "density": "n / n_p"}
