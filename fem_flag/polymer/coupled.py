@@ -324,6 +324,23 @@ def _cylinder_sampler(xlo: float, Lx: float, radius: float, inside: Callable, ov
     return sample
 
 
+def _body_observers(problem, uB, name: str, which: int, extra: Callable | None = None):
+    """(observe, cv_observe) for a setup: ``name`` = the x-component of the body's force
+    (``which`` 0) or torque (1) on the fluid (:func:`body_force_and_torque`) with the body moving at
+    ``uB``, and for the twins' loads alone with the body at rest; ``extra(u) -> dict`` adds more."""
+
+    def make(vel):
+        def observe(u, p, load, x):
+            out = {name: float(body_force_and_torque(problem, u, vel)[which][0])}
+            if extra is not None:
+                out.update(extra(u))
+            return out
+
+        return observe
+
+    return make(uB), make(np.zeros_like(uB))
+
+
 def prepare_helix(scene, body_mesh=None, cache_dir=None, solver_kind: str | None = None,
                   region_radius: float = 2.4) -> CoupledSetup:
     """Mesh (or reuse ``body_mesh``), assemble, factor and solve the Newtonian reference of a helix
@@ -349,13 +366,7 @@ def prepare_helix(scene, body_mesh=None, cache_dir=None, solver_kind: str | None
     Lx = bm.period
     (xlo, _), (ylo, yhi), (zlo, zhi) = bm.bounds
 
-    def observe(u, p, load, x):
-        _, N = body_force_and_torque(problem, u, uB)
-        return {"U": float(-(a_lat @ u[0])), "torque": float(N[0])}
-
-    def cv_observe(u, p, load, x):
-        _, N = body_force_and_torque(problem, u, np.zeros_like(u))
-        return {"U": float(-(a_lat @ u[0])), "torque": float(N[0])}
+    observe, cv_observe = _body_observers(problem, uB, "torque", 1, lambda u: {"U": float(-(a_lat @ u[0]))})
 
     def boundary(beads):
         out = np.array(beads, dtype=np.float64, copy=True)
@@ -408,11 +419,7 @@ def prepare_spheroid(scene, body_mesh=None, cache_dir=None, solver_kind: str | N
     uB = problem.rigid_velocity(U=0.0, omega=1.0)
     Lx = bm.period
 
-    def observe(u, p, load, x):
-        return {"torque": float(body_force_and_torque(problem, u, uB)[1][0])}
-
-    def cv_observe(u, p, load, x):
-        return {"torque": float(body_force_and_torque(problem, u, np.zeros_like(u))[1][0])}
+    observe, cv_observe = _body_observers(problem, uB, "torque", 1)
 
     def boundary(beads):
         out, _ = bounce_spheroid(np.array(beads, dtype=np.float64, copy=True), a_minor, b_major)
@@ -467,11 +474,7 @@ def _prepare_spheroid_translation(scene, body_mesh, cache_dir, solver_kind) -> C
         raise ValueError(f"geometry.box: L_x = {Lx} too short for the inflow/outflow layers")
     uB = problem.rigid_velocity(U=1.0, omega=0.0)
 
-    def observe(u, p, load, x):
-        return {"drag": float(body_force_and_torque(problem, u, uB)[0][0])}
-
-    def cv_observe(u, p, load, x):
-        return {"drag": float(body_force_and_torque(problem, u, np.zeros_like(u))[0][0])}
+    observe, cv_observe = _body_observers(problem, uB, "drag", 0)
 
     def boundary(beads):
         out, _ = bounce_spheroid(np.array(beads, dtype=np.float64, copy=True), a_minor, b_major)
