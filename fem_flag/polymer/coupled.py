@@ -148,7 +148,6 @@ __all__ = [
     "prepare_helix",
     "couette_setup",
     "run_coupled",
-    "batch_means",
     "autocorrelation_time",
     "mean_and_error",
 ]
@@ -1081,19 +1080,6 @@ def mean_and_error(x, min_eff: float = 30.0) -> dict:
     se = math.sqrt(tau * float(x.var(ddof=1)) / x.size)
     n_eff = x.size / tau
     return {"mean": float(x.mean()), "se": se, "tau_int": tau, "n_eff": n_eff, "reliable": bool(n_eff >= min_eff)}
-
-
-def batch_means(x, n_batches: int = 10) -> tuple[float, float]:
-    """Mean and batch-means standard error (contiguous equal batches; the first len(x) mod
-    n_batches samples are dropped).  Valid only when a batch spans several autocorrelation times;
-    :func:`mean_and_error` is what the runs report."""
-    x = np.asarray(x, dtype=float)
-    nb = min(n_batches, x.size)
-    if nb < 2:
-        return float(x.mean()) if x.size else float("nan"), float("nan")
-    m = x.size // nb
-    bm = x[x.size - nb * m:].reshape(nb, m).mean(axis=1)
-    return float(bm.mean()), float(bm.std(ddof=1) / math.sqrt(nb))
 
 
 # ------------------------------------------------------------------------------------------------
