@@ -419,6 +419,7 @@ def test_translating_spheroid_inflow_outflow(tmp_path):
     rc = res.state["rc"]
     (xlo, xhi), (ylo, yhi), (zlo, zhi) = (-3.0, 3.0), (-1.5, 1.5), (-1.5, 1.5)
     assert rc.shape == (3000, 3) and np.all((rc[:, 0] >= xlo) & (rc[:, 0] <= xhi))
+    assert np.all((rc[:, 1] >= ylo) & (rc[:, 1] <= yhi) & (rc[:, 2] >= zlo) & (rc[:, 2] <= zhi))  # walls reflect
     # in 3 time units at speed ~1 about half of the dumbbells crossed the outflow (L_x = 6)
     assert 0.25 * 3000 < res.diagnostics["recycled"] < 0.75 * 3000, res.diagnostics
     # uniform density is kept, no hole at the inflow: unit slabs in x hold 3000 V_slab/V ± 5σ

@@ -848,7 +848,6 @@ class CoupledEngine:
     def _step_blocked(self, state: CoupledState, rng: np.random.Generator) -> dict:
         """One step as :meth:`step` (module doc, items 1–9) with the particle work in blocks."""
         p = self.params
-        n = p.dumbbells
         cells = state.cells.copy()
         e = self.group_edges
         loads = [self._blocked_load(state.rc, state.Q, cells, state.step, lo=e[g], hi=e[g + 1])
@@ -859,7 +858,6 @@ class CoupledEngine:
         self.timings["observe"] += time.perf_counter() - t0
         if p.control_variate:
             obs.update(self._equilibrium_observe(state))
-        hp = self.period / self.s if self.period else 0.0
         reasons = {1: "non-finite bead state", 2: "connector longer than the period", 3: "FENE overflow |Q| >= Q_m"}
         fene = p.model == "fene"
         for g, a, b in self._group_blocks():
@@ -910,13 +908,21 @@ class CoupledEngine:
             if p.control_variate:
                 self._equilibrium_advance_block(state, xi, a, b, theta0)
             self.timings["boundary"] += time.perf_counter() - t0
+        return self._finish_step(state, rng, obs, cells)
+
+    def _finish_step(self, state: CoupledState, rng, obs: dict, cells) -> dict:
+        """End of a step (both paths): inflow recycling, state checks (module doc, item 9), the
+        located cells kept as the next step's hints, t_{n+1}."""
         t0 = time.perf_counter()
         if self.setup.recycle is not None:
             recycled = self.setup.recycle(state.rc, state.Q, rng, self.s, self.params.spring)
             self.diagnostics["recycled"] = self.diagnostics.get("recycled", 0) + int(recycled.size)
+        hp = self.period / self.s if self.period else 0.0
         bad = KC.bad_state(state.rc, state.Q, hp, self.b)
         if bad.any():
-            raise PolymerBlowUp(state.step, reasons[int(bad.max())] + f" ({int(np.count_nonzero(bad))} dumbbells)")
+            reason = {1: "non-finite bead state", 2: "connector longer than the period",
+                      3: "FENE overflow |Q| >= Q_m"}[int(bad.max())]
+            raise PolymerBlowUp(state.step, reason + f" ({int(np.count_nonzero(bad))} dumbbells)")
         state.cells = cells
         state.step += 1
         self.timings["boundary"] += time.perf_counter() - t0
@@ -1007,26 +1013,10 @@ class CoupledEngine:
         KC.from_beads(beads, self.s, self.setup.xmin, self.period or 0.0, state.rc, state.Q)
         if p.model == "fene":
             self.diagnostics["fene_clips"] += int(KC.clip_fene(state.Q, self.b, 1.0 - 1e-9))
-        recycled = None
-        if self.setup.recycle is not None:
-            recycled = self.setup.recycle(state.rc, state.Q, rng, self.s, self.params.spring)
-            self.diagnostics["recycled"] = self.diagnostics.get("recycled", 0) + int(recycled.size)
-        hp = self.period / self.s if self.period else 0.0
-        bad = KC.bad_state(state.rc, state.Q, hp, self.b)
-        if bad.any():
-            code = int(bad.max())
-            reason = {1: "non-finite bead state", 2: "connector longer than the period",
-                      3: "FENE overflow |Q| >= Q_m"}[code]
-            raise PolymerBlowUp(state.step, reason + f" ({int(np.count_nonzero(bad))} dumbbells)")
         if p.control_variate:
             self._equilibrium_advance_block(state, xi, 0, n, theta0)
-        state.cells = loc.cells
-        state.step += 1
         self.timings["boundary"] += time.perf_counter() - t0
-        for k, v in obs.items():
-            if not math.isfinite(v):
-                raise PolymerBlowUp(state.step - 1, f"non-finite observable {k}")
-        return obs
+        return self._finish_step(state, rng, obs, loc.cells)
 
 
 def _ball(Q, b):
