@@ -158,6 +158,9 @@ __all__ = [
 #: value (the load is summed block by block in a fixed order).
 BLOCK = 65_536
 
+#: Reasons for the codes of :func:`fem_flag.kernels.coupled.bad_state`.
+BLOW_UP_REASONS = {1: "non-finite bead state", 2: "connector longer than the period", 3: "FENE overflow |Q| >= Q_m"}
+
 # ------------------------------------------------------------------------------------------------
 # Parameters
 # ------------------------------------------------------------------------------------------------
@@ -858,7 +861,6 @@ class CoupledEngine:
         self.timings["observe"] += time.perf_counter() - t0
         if p.control_variate:
             obs.update(self._equilibrium_observe(state))
-        reasons = {1: "non-finite bead state", 2: "connector longer than the period", 3: "FENE overflow |Q| >= Q_m"}
         fene = p.model == "fene"
         for g, a, b in self._group_blocks():
             m = b - a
@@ -896,7 +898,7 @@ class CoupledEngine:
             t0 = time.perf_counter()
             bad = KC.bad_state(rcp, Qp, 0.0, self.b)
             if bad.any():
-                raise PolymerBlowUp(state.step, reasons[int(bad.max())] + f" ({int(np.count_nonzero(bad))} dumbbells)")
+                raise PolymerBlowUp(state.step, BLOW_UP_REASONS[int(bad.max())] + f" ({int(np.count_nonzero(bad))} dumbbells)")
             beads = np.empty((2 * m, 3))
             KC.beads_from(rcp, Qp, self.s, beads)
             beads = self.setup.boundary(beads)
@@ -920,9 +922,8 @@ class CoupledEngine:
         hp = self.period / self.s if self.period else 0.0
         bad = KC.bad_state(state.rc, state.Q, hp, self.b)
         if bad.any():
-            reason = {1: "non-finite bead state", 2: "connector longer than the period",
-                      3: "FENE overflow |Q| >= Q_m"}[int(bad.max())]
-            raise PolymerBlowUp(state.step, reason + f" ({int(np.count_nonzero(bad))} dumbbells)")
+            raise PolymerBlowUp(state.step, BLOW_UP_REASONS[int(bad.max())]
+                                + f" ({int(np.count_nonzero(bad))} dumbbells)")
         state.cells = cells
         state.step += 1
         self.timings["boundary"] += time.perf_counter() - t0
@@ -1006,7 +1007,7 @@ class CoupledEngine:
         bad = KC.bad_state(rcp, Qp, 0.0, self.b)
         if bad.any():
             code = int(bad.max())
-            raise PolymerBlowUp(state.step, {1: "non-finite bead state", 3: "FENE overflow |Q| >= Q_m"}[code]
+            raise PolymerBlowUp(state.step, BLOW_UP_REASONS[code]
                                 + f" ({int(np.count_nonzero(bad))} dumbbells)")
         KC.beads_from(rcp, Qp, self.s, self._beads)
         beads = self.setup.boundary(self._beads)
