@@ -20,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .common import cached_build, gmsh_session, require, require_positive
+from .common import cached_build, gmsh_session, read_physical_blocks, require, require_positive
 
 logger = logging.getLogger(__name__)
 
@@ -130,20 +130,11 @@ def _build(tmp: Path, p: dict) -> dict:
 
 def load_msh_2d(path) -> object:
     """Load a 2-D gmsh file into :class:`skfem.MeshTri` with named boundaries/subdomains."""
-    import meshio.gmsh
     from skfem import MeshTri
 
-    m = meshio.gmsh.read(str(path))
-    names = {(int(v[1]), int(v[0])): k for k, v in (m.field_data or {}).items()}
-    phys = m.cell_data["gmsh:physical"]
-    tris, ttag, lines, ltag = [], [], [], []
-    for block, tags in zip(m.cells, phys):
-        if block.type == "triangle":
-            tris.append(block.data)
-            ttag.append(tags)
-        elif block.type == "line":
-            lines.append(block.data)
-            ltag.append(tags)
+    m, names, tris, ttag, lines, ltag = read_physical_blocks(path, "triangle", "line")
+    if not tris:
+        raise ValueError(f"{path}: no triangles")
     t = np.concatenate(tris).astype(np.int64)
     tt = np.concatenate(ttag)
     used, tn = np.unique(t, return_inverse=True)

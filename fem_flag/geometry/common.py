@@ -674,6 +674,32 @@ def facet_indices(mesh: Any, triangles: np.ndarray) -> np.ndarray:
     return idx
 
 
+def read_physical_blocks(path, cell_type: str, facet_type: str):
+    """Read a gmsh file and sort its element blocks: returns (meshio mesh, {(dim, tag): name},
+    cell blocks, their physical tags, facet blocks, their physical tags) for meshio element types
+    ``cell_type`` ("tetra", "triangle") and ``facet_type`` ("triangle", "line").
+
+    Uses meshio's gmsh reader directly: ``meshio.read()`` tries other ".msh" formats first
+    (printing their errors) and calls sys.exit on failure.
+    """
+    import meshio.gmsh
+
+    m = meshio.gmsh.read(str(path))
+    names = {(int(v[1]), int(v[0])): k for k, v in (m.field_data or {}).items()}
+    phys = m.cell_data.get("gmsh:physical")
+    if phys is None:
+        raise ValueError(f"{path}: no physical groups in mesh file")
+    cells, cell_tag, facets, facet_tag = [], [], [], []
+    for block, tags in zip(m.cells, phys):
+        if block.type == cell_type:
+            cells.append(block.data)
+            cell_tag.append(tags)
+        elif block.type == facet_type:
+            facets.append(block.data)
+            facet_tag.append(tags)
+    return m, names, cells, cell_tag, facets, facet_tag
+
+
 def load_msh(path: Path | str) -> Any:
     """Load a gmsh ``.msh`` file into a :class:`skfem.MeshTet`.
 
@@ -691,24 +717,9 @@ def load_msh(path: Path | str) -> Any:
     -------
     skfem.MeshTet
     """
-    import meshio.gmsh
     from skfem import MeshTet
 
-    # the gmsh reader directly: meshio.read() tries other ".msh" formats first
-    # (printing their errors) and calls sys.exit on failure
-    m = meshio.gmsh.read(str(path))
-    names = {(int(v[1]), int(v[0])): k for k, v in (m.field_data or {}).items()}
-    phys = m.cell_data.get("gmsh:physical")
-    if phys is None:
-        raise ValueError(f"{path}: no physical groups in mesh file")
-    tets, tet_tag, tris, tri_tag = [], [], [], []
-    for block, tags in zip(m.cells, phys):
-        if block.type == "tetra":
-            tets.append(block.data)
-            tet_tag.append(tags)
-        elif block.type == "triangle":
-            tris.append(block.data)
-            tri_tag.append(tags)
+    m, names, tets, tet_tag, tris, tri_tag = read_physical_blocks(path, "tetra", "triangle")
     if not tets:
         raise ValueError(f"{path}: no tetrahedra")
     t = np.concatenate(tets).astype(np.int64)
