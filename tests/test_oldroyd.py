@@ -79,9 +79,53 @@ def test_conformation_monitor_and_breakdown():
     assert info.value.time == pytest.approx(s.time)
 
 
-def test_log_conformation_not_implemented():
-    with pytest.raises(NotImplementedError):
-        OldroydBSolver(couette_mesh(2), eta_s=1, eta_p=1, lam=1, log_conformation=True)
+def _log_startup_errors(dt, gdot):
+    s = OldroydBSolver(couette_mesh(), eta_s=1.0, eta_p=1.0, lam=1.0, period=1.0, log_conformation=True,
+                       dirichlet={"bottom": [0.0, 0.0], "top": [gdot, 0.0]})
+    err = []
+    while s.time < 4.0 - 1e-12:
+        s.step(dt)
+        t, T = s.time, s.tau
+        n1 = 2 * gdot**2 * (1 - np.exp(-t) * (1 + t))
+        err.append(max(np.abs(T[0, 1] - gdot * (1 - np.exp(-t))).max(), np.abs(T[0, 0] - T[1, 1] - n1).max()))
+    assert np.ptp(s.tau[0, 1]) < 1e-10  # homogeneous to round-off
+    return max(err)
+
+
+def test_log_conformation_shear_startup_against_analytic():
+    # In homogeneous shear u·∇ψ = 0, so only the local step acts: its Padé propagator is exact for the
+    # nilpotent shear gradient and the midpoint rule for the relaxation integral is second order, so
+    # the scheme is second order here although the splitting is first order in general.
+    # Measured (Wi = 3): 3.9e-4, 9.8e-5, 2.5e-5 on τ_xy-or-N1 at dt = 0.04, 0.02, 0.01.
+    e = [_log_startup_errors(dt, 3.0) for dt in (0.04, 0.02)]
+    assert abs(np.log2(e[0] / e[1]) - 2) < 0.2, e
+    assert e[1] < 1e-3
+
+
+def test_log_conformation_poiseuille_converges():
+    # Fully developed Poiseuille flow (periodic channel, body force): τ_xy = η_p γ̇, τ_xx = 2λη_p γ̇²,
+    # τ_yy = 0 exactly.  The τ formulation holds the linear τ_xy exactly in P1; the log formulation
+    # carries log c, which is not polynomial, so its error is O(h²) (measured 0.0296 → 0.0077 on
+    # τ_xx for 8 → 16 cells across).  Observed order ≥ 1.7.
+    errs = []
+    for n in (8, 16):
+        m = MeshTri.init_tensor(np.linspace(0, 1, n // 2 + 1), np.linspace(-1, 1, n + 1))
+        m = m.with_boundaries({"bottom": lambda x: np.isclose(x[1], -1), "top": lambda x: np.isclose(x[1], 1)})
+        s = OldroydBSolver(m, eta_s=0.5, eta_p=0.5, lam=1.0, period=1.0, log_conformation=True,
+                           dirichlet={"bottom": [0, 0], "top": [0, 0]},
+                           body_force=lambda x: np.array([2.0 + 0 * x[0], 0 * x[0]]))
+        s.run(15.0, 0.05, monitor_every=50)
+        gd = -2.0 * s.sb.doflocs[1]
+        errs.append(np.abs(s.tau[0, 0] - gd**2).max())
+    assert np.log2(errs[0] / errs[1]) > 1.7, errs
+    assert errs[1] < 0.01
+
+
+def test_log_conformation_arguments():
+    with pytest.raises(ValueError, match="lam > 0"):
+        OldroydBSolver(couette_mesh(2), eta_s=1, eta_p=1, lam=0, log_conformation=True)
+    with pytest.raises(ValueError, match="order=1"):
+        OldroydBSolver(couette_mesh(2), eta_s=1, eta_p=1, lam=1, order=2, log_conformation=True)
 
 
 # --------------------------------------------------------------------------- limits
@@ -120,6 +164,19 @@ def test_limits_newtonian(channel):
     s = OldroydBSolver(channel, eta_s=1.0, eta_p=1e-6, lam=0.3, dirichlet=BC)
     s.run(3.0, 0.1)
     assert s.force("cylinder")[0] == pytest.approx(Kn, rel=1e-5)
+
+
+def test_log_conformation_holds_where_the_stress_form_breaks(channel):
+    # Wi = 1 on this coarse mesh: the τ form loses positive definiteness (measured at t = 1.5 with
+    # dt = 0.1) and stops with the named reason; the log form keeps c = e^ψ SPD by construction and
+    # reaches t = 3 with a finite drag (measured 133.4; this 2 k-triangle mesh is far too coarse for
+    # the stress layers at Wi = 1, which is why the τ form breaks: the number is not a benchmark value).
+    kw = dict(eta_s=0.59, eta_p=0.41, lam=1.0, dirichlet=BC)
+    with pytest.raises(ViscoelasticBreakdown, match="positive definiteness"):
+        OldroydBSolver(channel, **kw).run(3.0, 0.1, monitor_every=5)
+    s = OldroydBSolver(channel, log_conformation=True, **kw)
+    s.run(3.0, 0.1, monitor_every=5)
+    assert 0 < s.monitor.min_eig[-1] < 1 and np.isfinite(s.force("cylinder")[0])
 
 
 # --------------------------------------------------------------------------- manufactured solution

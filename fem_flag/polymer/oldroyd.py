@@ -58,6 +58,30 @@ LU every step).  An unchanged operator reuses its LU directly.  The steady state
 satisfies the steady discrete equations whatever dt, so :meth:`steady`
 pseudo-time-steps with a large dt.
 
+Log-conformation (``log_conformation=True``)
+--------------------------------------------
+Fattal & Kupferman (2004) carry ψ = log c, c = I + λτ/η_p, so that c = e^ψ
+stays positive definite whatever the discretisation does; the loss of
+positive definiteness of c in the τ formulation is how advection of steep
+exponential stress layers breaks down at high De.  Here one step is a Lie
+splitting of the constitutive equation into its local part and advection::
+
+    1. local:     c* = exact solution over dt of dc/dt = Gⁿ c + c Gⁿᵀ + (I − c)/λ
+                  at every stress node from cⁿ = exp ψⁿ (Gⁿ frozen; one matrix
+                  exponential per node; c* is SPD whenever cⁿ is)
+    2. advection: (ψⁿ⁺¹ − log c*)/dt + u·∇ψⁿ⁺¹ = 0, SUPG, one scalar operator
+                  for all components (factored once per step, multi-RHS solve)
+    3. τⁿ⁺¹ = (η_p/λ)(exp ψⁿ⁺¹ − I); then momentum and G as above.
+
+The local step in c is equivalent to FK's decomposition of ∇u into rotation,
+stretch and the c⁻¹-weighted part (it solves the same ODE, exactly rather than
+by their explicit update, so the stiff relaxation term e^{−ψ}/λ of small
+eigenvalues sets no step limit).  The splitting is first order in dt and,
+unlike the τ scheme, its steady state carries an O(dt) splitting error:
+use a dt that has been shown small enough (time-step study) rather than the
+large pseudo-time steps :meth:`steady` takes by default.  A ψ eigenvalue
+beyond ``LOG_EIG_MAX`` stops the run ('log-conformation diverged').
+
 Breakdown
 ---------
 At every monitor step the minimum eigenvalue of the conformation
@@ -103,6 +127,10 @@ REUSE_RTOL = 1e-12
 #: Quadrature order: P2×P2 penalty mass needs 4 (stokes.py); SUPG terms with a
 #: P2 velocity times P1 gradients are order ≤ 4 for P1 stress as well.
 INTORDER = 4
+
+#: Log-conformation: stop when an eigenvalue of ψ = log c exceeds this
+#: (c ~ e^{40} ~ 2e17: the stress has diverged, not merely grown).
+LOG_EIG_MAX = 40.0
 
 
 class ViscoelasticBreakdown(RuntimeError):
@@ -255,7 +283,9 @@ class OldroydBSolver:
     supg : bool
         SUPG on the constitutive equation.
     log_conformation : bool
-        Not implemented: raises NotImplementedError.
+        Carry ψ = log c instead of τ (Fattal & Kupferman 2004; scheme in the
+        module docstring): c = exp ψ is positive definite by construction.
+        Needs lam > 0, eta_p > 0 and order = 1.
     alpha : float, optional
         DEVSS-G parameter (default η_p).
     order : 1 or 2
@@ -281,6 +311,15 @@ class OldroydBSolver:
         moving with −drift relative to the one u is written in (the helix frame,
         DESIGN §2: the shape is steady there).  ∇u, and so the upper-convected
         terms, are unchanged by a uniform drift.
+    force_free_boundaries : sequence of str, optional
+        Boundaries (with Dirichlet data) whose velocity gets an extra W e_axis,
+        W chosen at every momentum solve so that the body's force along
+        ``force_free_axis`` vanishes: a free swimmer, seen from its own frame, with
+        the outer walls moving at W relative to it (:attr:`free_velocity`).  The
+        momentum problem is linear in W at given τ, so W costs one stored unit
+        response (solved once at set-up) and a dot product per step.
+    force_free_axis : int
+        Axis of the free translation (default 0, x).
     natural_bc : 'solvent' or 'total'
         On boundaries without Dirichlet data: 'solvent' (default) imposes
         (η_s+α)∂u/∂n − p n = 0 (polymer traction passed through: fully
@@ -314,11 +353,13 @@ class OldroydBSolver:
         stress_rtol: float = 1e-10,
         stress_maxiter: int = 20,
         advection_drift=None,
+        force_free_boundaries=None,
+        force_free_axis: int = 0,
     ):
-        if log_conformation:
-            raise NotImplementedError(
-                "log-conformation (Fattal–Kupferman) is not implemented yet; use log_conformation=False"
-            )
+        if log_conformation and (lam <= 0 or eta_p <= 0):
+            raise ValueError("log_conformation needs lam > 0 and eta_p > 0 (the conformation is I otherwise)")
+        if log_conformation and order != 1:
+            raise ValueError("log_conformation is first order in time (Lie splitting): use order=1")
         if eta_s < 0 or eta_p < 0 or lam < 0:
             raise ValueError(f"eta_s, eta_p, lam must be >= 0, got {eta_s}, {eta_p}, {lam}")
         if order not in (1, 2):
@@ -342,6 +383,7 @@ class OldroydBSolver:
         if self.eta_s + self.alpha <= 0:
             raise ValueError("eta_s + alpha must be > 0")
         self.order, self.supg, self.period = order, bool(supg), period
+        self.log_conformation = bool(log_conformation)
         self.breakdown_eigenvalue = float(breakdown_eigenvalue)
         self.comps = stress_components(dim)
         self.ncomp = len(self.comps)
@@ -476,13 +518,38 @@ class OldroydBSolver:
         if self.body_cells.size:
             ubv = np.zeros((dim, ub.N)) if body_velocity is None else _values(body_velocity, ub.doflocs, dim)
             self._uB = ubv
-            self._fconst += (PuT @ (Mb @ ubv.T)).T / self.penalty
+            self._fB = (PuT @ (Mb @ ubv.T)).T  # ∫_B u_B φ (reduced), without the 1/ε
+            self._fconst += self._fB / self.penalty
         else:
             self._uB = None
         if body_force is not None:
             fq = _values(body_force, xq, dim)
             for i in range(dim):
                 self._fconst[i] += self._load(ub, fq[i], self._su)
+
+        # --- force-free translation: unit response to W = 1 on the given boundaries
+        self.free_velocity = None
+        self._ff = None
+        if force_free_boundaries:
+            if not self.body_cells.size:
+                raise ValueError("force_free_boundaries needs a body (the force that is made to vanish)")
+            if not 0 <= force_free_axis < dim:
+                raise ValueError(f"force_free_axis must be in [0, {dim}), got {force_free_axis}")
+            for name in force_free_boundaries:
+                if name not in self.dirichlet:
+                    raise KeyError(f"force_free_boundaries: {name!r} has no Dirichlet data")
+            x1 = np.zeros(S.shape[0])
+            for name in force_free_boundaries:
+                x1[force_free_axis * self.nu + self._bdofs[name]] = 1.0
+            x1f = x1[self._fixed]
+            xs = np.zeros(S.shape[0])
+            xs[self._free] = self._stokes.solve(-(self._Sfc @ x1f))
+            xs[self._fixed] = x1f
+            u1 = xs[: dim * self.nu].reshape(dim, self.nu)
+            self._ff = {"axis": int(force_free_axis), "x1": xs,
+                        "F1": float(np.sum(self.Mbr @ u1[force_free_axis])) / self.penalty}
+            if abs(self._ff["F1"]) < 1e-300:
+                raise ValueError("force_free_boundaries: moving them exerts no force on the body")
 
         # --- precomputed element data of the stress space -------------------
         self._prepare_stress_assembly(stress_source, xq)
@@ -495,6 +562,7 @@ class OldroydBSolver:
         self._G_prev = None
         self._stress_factor = None
         self._stress_u_key = None
+        self.psi_r = np.zeros((self.ncomp, self.ns)) if self.log_conformation else None
         self.monitor = _Monitor()
         # initial Stokes state (τ = 0)
         self.G_r = np.zeros((dim, dim, self.ns))
@@ -559,6 +627,12 @@ class OldroydBSolver:
         self._pat_indices = uc.astype(np.int32)
         self._pat_indptr = np.searchsorted(ur, np.arange(N + 1)).astype(np.int32)
         self._pat_nnz = ukey.size
+        # one scalar pattern (the log-conformation advection acts on each component alike)
+        key1 = rows.ravel().astype(np.int64) * self.ns + cols.ravel()
+        ukey1, self._pat1_inv = np.unique(key1, return_inverse=True)
+        self._pat1_indices = (ukey1 % self.ns).astype(np.int32)
+        self._pat1_indptr = np.searchsorted(ukey1 // self.ns, np.arange(self.ns + 1)).astype(np.int32)
+        self._pat1_nnz = ukey1.size
         if stress_source is not None:
             self._sq = _values(stress_source, xq, self.ncomp)  # (ncomp, ne, nq)
         else:
@@ -591,6 +665,13 @@ class OldroydBSolver:
         x = np.empty(b.size)
         x[self._free] = xf
         x[self._fixed] = self._x_fixed
+        if self._ff is not None:  # add W × unit response so that the body's force vanishes
+            a = self._ff["axis"]
+            ua = x[a * nu : (a + 1) * nu]
+            F = (float(np.sum(self.Mbr @ ua)) - float(np.sum(self._fB[a]))) / self.penalty
+            W = -F / self._ff["F1"]
+            x = x + W * self._ff["x1"]
+            self.free_velocity = W
         self._x = x
         self.u_r = x[: dim * nu].reshape(dim, nu)
         self.p_r = x[dim * nu :]
@@ -667,6 +748,8 @@ class OldroydBSolver:
         """
         if dt <= 0:
             raise ValueError(f"dt must be > 0, got {dt}")
+        if self.log_conformation:
+            return self._step_log(dt)
         bdf2 = self.order == 2 and self._tau_prev is not None
         if bdf2:
             a0, hist = 1.5, 2.0 * self.tau_r - 0.5 * self._tau_prev
@@ -725,6 +808,117 @@ class OldroydBSolver:
         G_new = self._project_gradient(self.u_r)
         self._tau_prev, self._u_prev, self._G_prev = state[0], state[1], state[3]
         self.tau_r, self.G_r = tau_new, G_new
+        self.time += dt
+        self.steps += 1
+
+    # ------------------------------------------------------- log-conformation
+    def _supg_test(self, uq):
+        """Test functions φ + δ u·∇φ (SUPG weight as in the stress equation) and u·∇φ."""
+        adv = np.einsum("deq,ideq->ieq", uq, self._dphi)
+        if not self.supg:
+            return self._phi, adv
+        lam = self.lam
+        speed = np.sqrt(np.sum(uq**2, axis=0))
+        delta = lam * self._h / np.sqrt((2 * lam * speed) ** 2 + self._h**2)
+        return self._phi + delta * adv, adv
+
+    def _assemble_log_advection(self, u_r, dt):
+        """Scalar SUPG matrix of ψ/dt + u·∇ψ (the same for every component of ψ)."""
+        uq = self._at_quad_u(u_r) + self.advection_drift[:, None, None]
+        test, adv = self._supg_test(uq)
+        wt = test * self._dx
+        blk = np.einsum("ieq,jeq->ije", wt, self._phi / dt + adv)
+        vals = np.bincount(self._pat1_inv, weights=blk.ravel(), minlength=self._pat1_nnz)
+        A = sp.csr_matrix((vals, self._pat1_indices, self._pat1_indptr), shape=(self.ns, self.ns))
+        return A, wt
+
+    def _nodal_tensor(self, f_r):
+        """(ncomp, n) symmetric components -> (n, dim, dim)."""
+        T = np.empty((f_r.shape[1], self.dim, self.dim))
+        for c, (i, j) in enumerate(self.comps):
+            T[:, i, j] = T[:, j, i] = f_r[c]
+        return T
+
+    def _nodal_components(self, T):
+        return np.stack([T[:, i, j] for (i, j) in self.comps])
+
+    def _local_conformation_step(self, C, G, dt):
+        """Advance dc/dt = G c + c Gᵀ + (I − c)/λ over dt with G frozen, at many points at once.
+
+        The exact solution is e^{−dt/λ} F c Fᵀ + (1/λ)∫₀^dt e^{−s/λ} F(s)F(s)ᵀ ds with
+        F(s) = e^{Gs}.  Here F is its (1,1) Padé approximant (I − Gdt/2)⁻¹(I + Gdt/2)
+        (exact for the nilpotent G of simple shear) and the integral takes the
+        midpoint F(dt/2): (1 − e^{−dt/λ}) F_h F_hᵀ.  Both terms are congruences of
+        SPD matrices with positive weights, so c* is SPD whenever c is, at any dt;
+        the local error is O(dt³).
+        """
+        d, lam = self.dim, self.lam
+        I = np.eye(d)
+
+        def pade(a):
+            return np.linalg.solve(I - a * G, I + a * G)
+
+        F, Fh = pade(0.5 * dt), pade(0.25 * dt)
+        e = np.exp(-dt / lam)
+        c = e * np.einsum("nij,njk,nlk->nil", F, C, F) + (1 - e) * np.einsum("nij,nkj->nik", Fh, Fh)
+        return 0.5 * (c + c.transpose(0, 2, 1))
+
+    @staticmethod
+    def _sym_fun(T, fun):
+        """fun applied to the eigenvalues of symmetric matrices T (n, d, d)."""
+        w, V = np.linalg.eigh(T)
+        return np.einsum("nij,nj,nkj->nik", V, fun(w), V), w
+
+    def _step_log(self, dt: float) -> None:
+        """One Lie-split log-conformation step (module docstring)."""
+        t0 = time.perf_counter()
+        d, nc = self.dim, self.ncomp
+        # local step at the quadrature points: ψⁿ interpolated, ∇uⁿ of the P2 velocity itself
+        psi_q = self._at_quad_s(self.psi_r)  # (nc, ne, nq)
+        shape = psi_q.shape[1:]
+        Pq = self._nodal_tensor(psi_q.reshape(nc, -1))
+        C, _ = self._sym_fun(Pq, np.exp)
+        uq = self.u_r[:, self._edofs_u]  # (dim, nbu, ne)
+        Gq = np.einsum("bjeq,ibe->eqij", self._dphiu, uq).reshape(-1, d, d)
+        Cs = self._local_conformation_step(C, Gq, dt)
+        w, V = np.linalg.eigh(Cs)
+        if not np.all(np.isfinite(w)) or w.min() <= 0:
+            raise ViscoelasticBreakdown("non-finite", self.time + dt, detail="local conformation step")
+        psi_star = self._nodal_components(np.einsum("nij,nj,nkj->nik", V, np.log(w), V)).reshape((nc,) + shape)
+        t1 = time.perf_counter()
+        self.timings["local_step"] = self.timings.get("local_step", 0.0) + t1 - t0
+        A, wt = self._assemble_log_advection(self.u_r, dt)
+        # right-hand side ∫ (ψ*/dt)(φ + δ u·∇φ), every component at once
+        ev = np.einsum("ieq,req->rie", wt, psi_star / dt)
+        rhs = np.stack([np.bincount(self._edofs_s.ravel(), weights=ev[r].ravel(), minlength=self.ns)
+                        for r in range(nc)], axis=1)
+        t2 = time.perf_counter()
+        self.timings["assemble_stress"] += t2 - t1
+        if self._stress_factor is None:
+            self._stress_factor = _Refactor()
+        self._stress_factor.factor(A)
+        self.stress_factorizations += 1
+        t3 = time.perf_counter()
+        self.timings["factor_stress"] += t3 - t2
+        psi_new = np.asarray(self._stress_factor.solve(rhs)).reshape(self.ns, nc).T.copy()
+        self.timings["solve_stress"] += time.perf_counter() - t3
+        if not np.all(np.isfinite(psi_new)):
+            raise ViscoelasticBreakdown("non-finite", self.time + dt, detail="log-conformation advection")
+        Cn, w = self._sym_fun(self._nodal_tensor(psi_new), np.exp)
+        if w.max() > LOG_EIG_MAX:
+            raise ViscoelasticBreakdown(
+                "log-conformation diverged", self.time + dt,
+                detail=f"max eig(log c) = {w.max():.3g} > {LOG_EIG_MAX:g}",
+            )
+        tau_new = (self.eta_p / self.lam) * self._nodal_components(Cn - np.eye(d))
+        state = (self.tau_r, self.u_r, self.p_r, self.G_r, self._x)
+        self._solve_momentum(tau_new, self.G_r)
+        if not np.all(np.isfinite(self.u_r)):
+            self.tau_r, self.u_r, self.p_r, self.G_r, self._x = state
+            raise ViscoelasticBreakdown("non-finite", self.time + dt, detail="momentum solve")
+        self.G_r = self._project_gradient(self.u_r)
+        self._tau_prev, self._u_prev, self._G_prev = state[0], state[1], state[3]
+        self.tau_r, self.psi_r = tau_new, psi_new
         self.time += dt
         self.steps += 1
 
@@ -811,6 +1005,8 @@ class OldroydBSolver:
         """min over stress nodes of the smallest eigenvalue of c = I + λ τ/η_p (1 if λ or η_p is 0)."""
         if self.lam == 0 or self.eta_p == 0:
             return 1.0
+        if self.log_conformation:  # c = exp ψ: its eigenvalues are exp of ψ's
+            return float(np.exp(np.linalg.eigvalsh(self._nodal_tensor(self.psi_r))[:, 0].min()))
         T = np.empty((self.ns, self.dim, self.dim))
         for c, (i, j) in enumerate(self.comps):
             T[:, i, j] = T[:, j, i] = self.tau_r[c]
