@@ -9,7 +9,7 @@ Stable keys (more may be added, unknown keys are errors)::
 
     name = "..."                       # optional
     [geometry]
-    kind = "helix" | "spheroid"
+    kind = "helix" | "spheroid" | "sheet"
     # helix
     pitch_angle = 0.27                 # φ/π, in (0, 0.5)
     filament_radius = 0.1              # r_f (1/k), 0 < r_f < R_h = sin φ
@@ -20,6 +20,10 @@ Stable keys (more may be added, unknown keys are errors)::
     box = [4.0, 10.0, 10.0]            # [Lx, Ly, Lz]
     outer = "box" | "tube"             # tube: coaxial cylinder of radius Ly/2
     motion = "rotation" | "translation"
+    # sheet (2-D, one wavelength 2π/k, frame of the wave; Newtonian or Oldroyd-B)
+    amplitude = 0.2                    # b k
+    thickness = 0.0628                 # d k (default 0.02π)
+    half_height = 6.283                # walls at y = ±H (1/k; default 2π)
     [mesh]
     h_body = 0.05                      # element size at the body
     h_far = 1.5                        # element size far away
@@ -135,6 +139,27 @@ class SpheroidGeometry(_Strict):
         return self
 
 
+class SheetGeometry(_Strict):
+    """Taylor's swimming sheet of finite thickness (the reference study's Case B), one wavelength,
+    between flat walls at y = ±half_height; units 1/k, in the frame moving with the wave."""
+
+    kind: Literal["sheet"]
+    amplitude: Annotated[float, Field(ge=0)] = 0.2  # b k
+    thickness: Positive = 0.02 * math.pi  # d k (the reference study's t_s)
+    half_height: Positive = 2 * math.pi  # H k
+
+    @property
+    def period(self) -> float:
+        return 2 * math.pi
+
+    @model_validator(mode="after")
+    def _check(self):
+        if 2 * (self.amplitude + self.thickness) >= self.half_height:
+            raise ValueError(f"geometry.half_height = {self.half_height} must exceed 2(amplitude + thickness) = "
+                             f"{2 * (self.amplitude + self.thickness):.4g}")
+        return self
+
+
 class MeshSpec(_Strict):
     h_body: Positive = 0.05
     h_far: Positive = 1.5
@@ -179,6 +204,8 @@ class PolymerSpec(_Strict):
     # dumbbell feels its own (weighted) point forces (fem_flag.polymer.coupled)
     self_exclusion: bool = True
     checkpoint_every: Annotated[int, Field(ge=1)] | None = None
+    # Oldroyd-B only: carry log c (Fattal–Kupferman) instead of τ (fem_flag.polymer.oldroyd)
+    log_conformation: bool = False
 
     @model_validator(mode="after")
     def _check(self):
@@ -186,11 +213,13 @@ class PolymerSpec(_Strict):
         if self.model == "oldroyd-b":
             if self.De is None:
                 raise ValueError("polymer.De is required for polymer.model = 'oldroyd-b'")
-            extra = set_keys - {"De", "gamma"}
+            extra = set_keys - {"De", "gamma", "log_conformation"}
             if extra:
                 raise ValueError(f"polymer.{sorted(extra)[0]}: not a parameter of the Oldroyd-B continuum "
-                                 "(it takes De and gamma)")
+                                 "(it takes De, gamma and log_conformation)")
             return self
+        if "log_conformation" in set_keys:
+            raise ValueError("polymer.log_conformation applies to model = 'oldroyd-b' only")
         if self.model == "none":
             if set_keys:
                 raise ValueError(f"polymer.{sorted(set_keys)[0]} given but polymer.model = 'none': a Newtonian scene builds no polymer")
@@ -225,7 +254,7 @@ class Scene(_Strict):
 
     name: str = "scene"
     description: str = ""
-    geometry: Annotated[Union[HelixGeometry, SpheroidGeometry], Field(discriminator="kind")]
+    geometry: Annotated[Union[HelixGeometry, SpheroidGeometry, SheetGeometry], Field(discriminator="kind")]
     mesh: MeshSpec = MeshSpec()
     flow: FlowSpec = FlowSpec()
     polymer: PolymerSpec = PolymerSpec()
@@ -241,6 +270,25 @@ class Scene(_Strict):
             )
         if self.polymer.model == "none" and self.time is not None:
             raise ValueError("time: a Newtonian scene has no time loop; [time] needs a polymer model")
+        if self.geometry.kind == "sheet":
+            if self.polymer.model in ("hookean", "fene"):
+                raise ValueError(f"polymer.model = {self.polymer.model!r}: sheet scenes take 'none' or 'oldroyd-b'")
+            if "lateral_boundary" in self.flow.model_fields_set or "solver" in self.flow.model_fields_set:
+                raise ValueError("flow: sheet scenes have no-slip walls moving at the force-free speed and a direct "
+                                 "2-D solve; only flow.penalty applies")
+            if self.polymer.model == "oldroyd-b" and self.time is None:
+                raise ValueError("time: polymer.model = 'oldroyd-b' needs [time] dt and t_end")
+            from .geometry import sheet as _sheet
+
+            m = self.mesh
+            try:
+                _sheet.validate(self.geometry.amplitude, self.geometry.thickness, self.geometry.half_height,
+                                m.h_body, m.h_far, m.growth)
+            except ValueError as err:
+                name, _, rest = str(err).partition(": ")
+                section = "mesh" if name in ("h_body", "h_far", "growth") else "geometry"
+                raise ValueError(f"{section}.{name}: {rest}") from None
+            return self
         if self.polymer.model in ("hookean", "fene") and self.geometry.kind == "spheroid":
             g = self.geometry
             if g.outer != "box":
@@ -322,7 +370,7 @@ def _one_line(err: ValidationError) -> str:
     errors = err.errors()
     # an unknown key explains the rest (a misspelt key also leaves a default in place)
     e = next((x for x in errors if x["type"] == "extra_forbidden"), errors[0])
-    loc = ".".join(str(p) for p in e["loc"] if not (isinstance(p, str) and p in ("helix", "spheroid")))
+    loc = ".".join(str(p) for p in e["loc"] if not (isinstance(p, str) and p in ("helix", "spheroid", "sheet")))
     msg = e["msg"]
     if msg.startswith("Value error, "):
         return msg[len("Value error, ") :]

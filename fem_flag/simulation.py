@@ -257,8 +257,9 @@ def _run_dumbbells(scene: Scene, bm, out: Path | None, timings: dict):
     return problem, solver, obs, fields, res.series, polymer, structure
 
 
-def _run_oldroyd(scene: Scene, bm, timings: dict):
-    """Oldroyd-B continuum (fem_flag.polymer.oldroyd, DEVSS-G/SUPG, BDF2) on a helix scene (torque,
+def _run_oldroyd(scene: Scene, bm, out: Path | None, timings: dict):
+    """Oldroyd-B continuum (fem_flag.polymer.oldroyd, DEVSS-G/SUPG; BDF2, or first-order
+    log-conformation with ``polymer.log_conformation``) on a helix scene (torque,
     force-free U) or a rotating-spheroid scene (torque), from rest at t = 0.
 
     η_s = 1, η_p = γ, λ = De (time unit 1/ω).  The held rotation ω = 1 about x with zero-gradient
@@ -266,7 +267,8 @@ def _run_oldroyd(scene: Scene, bm, timings: dict):
     u + α x̂ (α = cos φ, DESIGN §2; the dumbbells use the same drift).  N0, U0 come from the core's
     Newtonian solve of the same mesh (equal to the Oldroyd-B solver's at γ = 0: tested).  Every
     step records t, U, N and the minimum conformation eigenvalue; loss of positive definiteness stops
-    the run with a named reason (:class:`~fem_flag.errors.PolymerBlowUp`).
+    the run with a named reason (:class:`~fem_flag.errors.PolymerBlowUp`), after writing the series
+    up to that step to ``out/breakdown.json`` (with the reason and provenance).
     """
     from .errors import PolymerBlowUp
     from .fem.observables import boundary_weights
@@ -290,7 +292,8 @@ def _run_oldroyd(scene: Scene, bm, timings: dict):
     ob = OldroydBSolver(
         bm.mesh, eta_s=1.0, eta_p=ps.gamma, lam=ps.De, body_cells=bm.mesh.subdomains["body"],
         body_velocity=lambda x: np.array([0.0 * x[0], -x[2], x[1]]), penalty=scene.flow.penalty,
-        period=bm.period, order=2, advection_drift=[math.cos(g.phi), 0.0, 0.0] if helix else None,
+        period=bm.period, order=1 if ps.log_conformation else 2, log_conformation=ps.log_conformation,
+        advection_drift=[math.cos(g.phi), 0.0, 0.0] if helix else None,
     )
     timings["oldroyd_setup"] = time.perf_counter() - t0
     series: dict = {"t": [], "torque": [], "min_eigenvalue": []}
@@ -312,6 +315,13 @@ def _run_oldroyd(scene: Scene, bm, timings: dict):
         with tqdm(total=n_steps, desc="Oldroyd-B", unit="step", mininterval=1.0) as bar:
             ob.run(ts.t_end, ts.dt, monitor_every=1, callback=lambda sol: (record(sol), bar.update(1)))
     except ViscoelasticBreakdown as e:
+        if out is not None:  # keep what was computed: the series up to the last good step
+            from .io.results import provenance, write_json
+
+            write_json({"scene": scene.to_dict(), "provenance": provenance(scene),
+                        "reason": e.reason, "time": e.time, "min_eigenvalue": e.min_eigenvalue,
+                        "steps_completed": ob.steps, "newtonian": newt, "series": series},
+                       Path(out) / "breakdown.json")
         raise PolymerBlowUp(ob.steps, f"Oldroyd-B: {e}") from None
     timings["time_loop"] = time.perf_counter() - t0
     out = {k: np.asarray(v, dtype=float) for k, v in series.items()}
@@ -331,10 +341,118 @@ def _run_oldroyd(scene: Scene, bm, timings: dict):
     fields = {"u": ob.u, "p": ob.p,
               "tau_p": np.stack([tau[0, 0], tau[1, 1], tau[2, 2], tau[0, 1], tau[0, 2], tau[1, 2]], axis=1),
               "tau_p_trace": tau[0, 0] + tau[1, 1] + tau[2, 2]}
-    polymer = {"model": "oldroyd-b", "De": ps.De, "gamma": ps.gamma, "quasi_steady": qs,
+    polymer = {"model": "oldroyd-b", "De": ps.De, "gamma": ps.gamma, "log_conformation": ps.log_conformation,
+               "quasi_steady": qs,
                "solver": {"steps": ob.steps, "stress_factorizations": ob.stress_factorizations,
                           "gmres_iterations": ob.gmres_iterations, "timings": dict(ob.timings)}}
     return problem, solver, obs, fields, out, polymer, None
+
+
+@dataclass
+class SheetBodyMesh:
+    """The sheet's mesh in the shape the writers expect (``mesh``, ``period``, ``stats``)."""
+
+    mesh: object
+    period: float
+    stats: dict
+
+
+def sheet_solver(scene: Scene, mesh, *, eta_p: float = 0.0, lam: float = 0.0, log_conformation: bool = False):
+    """The force-free swimming sheet on ``mesh`` (:func:`fem_flag.geometry.sheet.sheet_mesh`).
+
+    Frame of the wave (wave speed c = ω/k = 1): the sheet's material points move with
+    (−1, −b cos x) (transverse kinematics: each point only moves vertically in the
+    sheet's own frame), imposed by the body penalty on the sheet subdomain; the walls
+    y = ±H move with (W − 1, 0), W chosen at every solve so that the sheet's x-force
+    vanishes.  W is then the swimming speed: the sheet moves at −W x̂ relative to
+    the far fluid (against the wave).  η_s = 1.
+    """
+    from .polymer.oldroyd import OldroydBSolver
+
+    b = scene.geometry.amplitude
+    return OldroydBSolver(
+        mesh, eta_s=1.0, eta_p=eta_p, lam=lam, body_cells="body", penalty=scene.flow.penalty,
+        body_velocity=lambda x: np.array([-1.0 + 0.0 * x[0], -b * np.cos(x[0])]),
+        period=scene.geometry.period, dirichlet={"walls": [-1.0, 0.0]}, force_free_boundaries=["walls"],
+        order=1 if log_conformation else 2, log_conformation=log_conformation,
+    )
+
+
+def _run_sheet(scene: Scene, out: Path | None, timings: dict):
+    """Swimming sheet (paper Case B): Newtonian speed U_N against Taylor, and with
+    ``polymer.model = 'oldroyd-b'`` the time-marched speed U(t) from rest, U/U_N against
+    Lauga's small-amplitude law."""
+    from .analytic.sheet import lauga_ratio, taylor_speed
+    from .errors import PolymerBlowUp
+    from .geometry.sheet import sheet_mesh
+    from .polymer.coupled import quasi_steady
+    from .polymer.oldroyd import ViscoelasticBreakdown
+
+    g, m, ps = scene.geometry, scene.mesh, scene.polymer
+    t0 = time.perf_counter()
+    sm = sheet_mesh(amplitude=g.amplitude, thickness=g.thickness, half_height=g.half_height,
+                    h_body=m.h_body, h_far=m.h_far, growth=m.growth)
+    bm = SheetBodyMesh(sm.mesh, sm.period, dict(sm.stats))
+    timings["mesh"] = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    newt = sheet_solver(scene, sm.mesh)
+    timings["newtonian"] = time.perf_counter() - t0
+    UN = float(newt.free_velocity)
+    # Taylor's series for the transverse kinematics imposed here (fem_flag.analytic.sheet)
+    UT = taylor_speed(g.amplitude, order=6)
+    obs = {"U_N": UN, "U_taylor": UT, "U_taylor_eps2": taylor_speed(g.amplitude),
+           "U_N_over_taylor": UN / UT if g.amplitude > 0 else float("nan")}
+    fields = {"u": newt.u, "p": newt.p}
+    series = polymer = None
+    sol = newt
+    if ps.model == "oldroyd-b":
+        ts = scene.time
+        t0 = time.perf_counter()
+        sol = sheet_solver(scene, sm.mesh, eta_p=ps.gamma, lam=ps.De, log_conformation=ps.log_conformation)
+        timings["oldroyd_setup"] = time.perf_counter() - t0
+        series = {"t": [], "U": [], "min_eigenvalue": []}
+
+        def record(s):
+            series["t"].append(s.time)
+            series["U"].append(float(s.free_velocity))
+            series["min_eigenvalue"].append(s.monitor.min_eig[-1])
+
+        t0 = time.perf_counter()
+        n_steps = int(round(ts.t_end / ts.dt))
+        try:
+            from tqdm import tqdm
+
+            with tqdm(total=n_steps, desc="Oldroyd-B sheet", unit="step", mininterval=1.0) as bar:
+                sol.run(ts.t_end, ts.dt, monitor_every=1, callback=lambda s: (record(s), bar.update(1)))
+        except ViscoelasticBreakdown as e:
+            if out is not None:
+                from .io.results import provenance, write_json
+
+                write_json({"scene": scene.to_dict(), "provenance": provenance(scene), "reason": e.reason,
+                            "time": e.time, "min_eigenvalue": e.min_eigenvalue, "steps_completed": sol.steps,
+                            "newtonian": obs, "series": series}, Path(out) / "breakdown.json")
+            raise PolymerBlowUp(sol.steps, f"Oldroyd-B: {e}") from None
+        timings["time_loop"] = time.perf_counter() - t0
+        series = {k: np.asarray(v, dtype=float) for k, v in series.items()}
+        series["U_over_U_N"] = series["U"] / UN
+        qs = quasi_steady({k: v for k, v in series.items() if k != "min_eigenvalue"})
+        obs.update({"U": qs["U"]["mean"], "U_se": qs["U"]["se"], "U_over_U_N": qs["U_over_U_N"]["mean"],
+                    "U_over_U_N_se": qs["U_over_U_N"]["se"], "lauga_ratio": lauga_ratio(ps.De, ps.gamma),
+                    "averaging_window": qs["window"],
+                    "min_conformation_eigenvalue": float(series["min_eigenvalue"].min())})
+        nv = sm.mesh.p.shape[1]
+        tau = sol.tau[:, :, :nv] / (ps.gamma if ps.gamma > 0 else 1.0)
+        fields = {"u": sol.u, "p": sol.p, "tau_p": np.stack([tau[0, 0], tau[1, 1], tau[0, 1]], axis=1),
+                  "tau_p_trace": tau[0, 0] + tau[1, 1]}
+        polymer = {"model": "oldroyd-b", "De": ps.De, "gamma": ps.gamma, "log_conformation": ps.log_conformation,
+                   "quasi_steady": qs, "solver": {"steps": sol.steps, "stress_factorizations": sol.stress_factorizations,
+                                                  "gmres_iterations": sol.gmres_iterations,
+                                                  "timings": dict(sol.timings)}}
+    mesh_info = {"cells": int(sm.mesh.t.shape[1]), "body_cells": int(sm.mesh.subdomains["body"].size),
+                 "nodes": int(sm.mesh.p.shape[1]), "velocity_dofs": int(2 * sol.nu), "pressure_dofs": int(sol.np_),
+                 **{k: v for k, v in sm.stats.items() if k not in ("cells", "nodes", "body_cells")}}
+    solver_info = {"kind": "direct (sparse LU of the 2-D saddle system)", "penalty": scene.flow.penalty}
+    return bm, obs, fields, series, polymer, mesh_info, solver_info
 
 
 def run(scene: Scene | str | Path, out: Path | str | None = None, cache_dir: Path | None = None) -> RunResult:
@@ -350,6 +468,11 @@ def run(scene: Scene | str | Path, out: Path | str | None = None, cache_dir: Pat
         scene = load_scene(scene)
     timings: dict = {}
     t_start = time.perf_counter()
+    if scene.geometry.kind == "sheet":
+        bm, obs, fields, series, polymer, mesh_info, solver_info = _run_sheet(scene, out, timings)
+        return _finish(RunResult(scene=scene, observables=obs, mesh_info=mesh_info, timings=timings,
+                                 solver_info=solver_info, fields=fields, series=series, polymer=polymer,
+                                 body_mesh=bm), out, timings, t_start)
 
     t0 = time.perf_counter()
     bm = build_mesh(scene, cache_dir=cache_dir)
@@ -360,7 +483,7 @@ def run(scene: Scene | str | Path, out: Path | str | None = None, cache_dir: Pat
     if scene.polymer.model in ("hookean", "fene"):
         problem, solver, obs, fields, series, polymer, structure = _run_dumbbells(scene, bm, out, timings)
     elif scene.polymer.model == "oldroyd-b":
-        problem, solver, obs, fields, series, polymer, structure = _run_oldroyd(scene, bm, timings)
+        problem, solver, obs, fields, series, polymer, structure = _run_oldroyd(scene, bm, out, timings)
     else:
         t0 = time.perf_counter()
         problem = operator(scene, bm)
@@ -398,6 +521,11 @@ def run(scene: Scene | str | Path, out: Path | str | None = None, cache_dir: Pat
         polymer=polymer,
         structure=structure,
     )
+    return _finish(result, out, timings, t_start)
+
+
+def _finish(result: RunResult, out, timings: dict, t_start: float) -> RunResult:
+    """Write the outputs (when ``out`` is given) and the total time."""
     if out is not None:
         from .io.results import write_outputs
 

@@ -50,7 +50,7 @@ def test_bad_input_one_line(data, needle):
 
 def test_embedded_scenes_load_and_hash_stably():
     names = embedded_scenes()
-    assert {"helix-newtonian", "spheroid-rotation", "spheroid-translation"} <= set(names)
+    assert {"helix-newtonian", "spheroid-rotation", "spheroid-translation", "sheet-oldroyd"} <= set(names)
     for n in names:
         s = load_scene(n)
         assert s.name == n
@@ -101,6 +101,14 @@ POLY_BAD = [
     ({"geometry": HELIX, "polymer": {"model": "oldroyd-b", "De": 1.0}}, "needs [time]"),
     ({"geometry": {**SPHEROID, "motion": "translation", "box": [12, 5, 5]}, "flow": {"lateral_boundary": "no-slip"},
       "polymer": {"model": "oldroyd-b", "De": 1.0}, "time": {"dt": 0.1, "t_end": 1.0}}, "motion = 'rotation'"),
+    ({"geometry": HELIX, "polymer": {"model": "hookean", "De": 1.0, "Gd": 0.5, "log_conformation": True}},
+     "oldroyd-b' only"),
+    ({"geometry": {"kind": "sheet"}, "polymer": {"model": "hookean", "De": 1.0, "Gd": 0.5}}, "'none' or 'oldroyd-b'"),
+    ({"geometry": {"kind": "sheet"}, "flow": {"lateral_boundary": "no-slip"}}, "only flow.penalty"),
+    ({"geometry": {"kind": "sheet", "half_height": 0.5}}, "geometry.half_height"),
+    ({"geometry": {"kind": "sheet", "amplitude": -0.1}}, "geometry.amplitude"),
+    ({"geometry": {"kind": "sheet"}, "mesh": {"h_body": 0.1}}, "mesh.h_body"),
+    ({"geometry": {"kind": "sheet"}, "polymer": {"model": "oldroyd-b", "De": 1.0}}, "needs [time]"),
 ]
 
 

@@ -96,8 +96,9 @@ def write_vtu(result, path: Path) -> Path:
     m = result.body_mesh.mesh
     body = np.zeros(m.t.shape[1], dtype=np.int8)
     body[m.subdomains["body"]] = 1
+    cell = "tetra" if m.dim() == 3 else "triangle"
     mesh = meshio.Mesh(
-        m.p.T, [("tetra", m.t.T)], point_data=vertex_fields(result), cell_data={"body": [body]}
+        m.p.T, [(cell, m.t.T)], point_data=vertex_fields(result), cell_data={"body": [body]}
     )
     path.parent.mkdir(parents=True, exist_ok=True)
     mesh.write(path)
@@ -119,8 +120,16 @@ def write_outputs(result, out: Path) -> dict:
         files["structure"] = write_structure(result.structure, out / "structure.h5")
     if result.scene.output.png:
         try:
-            from ..viz.export import binned_png, cross_section_png
+            from ..viz.export import binned_png, cross_section_png, triangle_png
 
+            if result.body_mesh.mesh.dim() == 2:  # the swimming sheet
+                g = result.scene.geometry
+                window = 3 * (g.amplitude + g.thickness) + 1.0
+                files["png"] = triangle_png(result, out / "cross_section.png", window=window)
+                if "tau_p_trace" in result.fields:
+                    files["png_tau_p_trace"] = triangle_png(result, out / "tau_p_trace.png", scalar="tau_p_trace",
+                                                            label="tr(tau_p)/(eta_p omega) at t_end", window=window)
+                return files
             files["png"] = cross_section_png(result, out / "cross_section.png")
             if "tau_p_trace" in result.fields:
                 continuum = (result.polymer or {}).get("model") == "oldroyd-b"

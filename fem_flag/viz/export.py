@@ -97,6 +97,43 @@ def cross_section_png(result, path: Path, scalar: str = "velocity magnitude", la
     )
 
 
+def triangle_png(result, path: Path, scalar: str = "velocity magnitude", label: str | None = None,
+                 window: float | None = None, size=(1000, 700)) -> Path:
+    """``scalar`` on a 2-D (triangle) result, body outlined; the view spans |y| <= ``window``."""
+    _headless()
+    import pyvista as pv
+
+    from ..io.results import vertex_fields
+
+    pv.OFF_SCREEN = True
+    m = result.body_mesh.mesh
+    pts = np.column_stack([m.p.T, np.zeros(m.p.shape[1])])
+    grid = pv.UnstructuredGrid({pv.CellType.TRIANGLE: np.asarray(m.t.T, dtype=np.int64)}, pts)
+    for k, v in vertex_fields(result).items():
+        v = np.asarray(v)
+        if v.ndim == 2 and v.shape[1] == 2:  # 2-D vectors: VTK wants three components
+            v = np.column_stack([v, np.zeros(len(v))])
+        grid.point_data[k] = v
+        if v.ndim == 2 and k == "velocity":
+            grid.point_data["velocity magnitude"] = np.linalg.norm(v, axis=1)
+    plotter = pv.Plotter(off_screen=True, window_size=list(size))
+    plotter.add_mesh(grid, scalars=scalar, cmap="viridis", scalar_bar_args={"title": label or scalar})
+    body = grid.extract_cells(np.asarray(m.subdomains["body"]))
+    plotter.add_mesh(body.extract_feature_edges(boundary_edges=True, feature_edges=False, manifold_edges=False,
+                                                  non_manifold_edges=False), color="black", line_width=2)
+    plotter.add_text(f"{result.scene.name}: {label or scalar} (frame of the wave)", font_size=10)
+    plotter.view_xy()
+    plotter.enable_parallel_projection()
+    plotter.reset_camera()
+    if window is not None:
+        plotter.camera.parallel_scale = window
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    plotter.screenshot(str(path))
+    plotter.close()
+    return path
+
+
 def binned_png(edges: np.ndarray, values: np.ndarray, path: Path, title: str = "", label: str = "",
                size=(800, 800)) -> Path:
     """Off-screen pyvista contour of a field binned on the cross-section plane.
