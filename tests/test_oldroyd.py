@@ -356,7 +356,7 @@ def test_oldroyd_scene_small_de_is_newtonian_with_total_viscosity(ob_cache):
     assert abs(o["N_over_N0"] - 1.05) < 1e-3 and abs(o["U_over_U0"] - 1) < 1e-3, o
 
 
-def test_oldroyd_scene_breakdown_stops_with_a_named_reason(ob_cache):
+def test_oldroyd_scene_breakdown_stops_with_a_named_reason(ob_cache, tmp_path):
     # De = 20, γ = 1 with dt = 0.25 on the coarse helix loses the positive-definite conformation
     # within a few steps (measured: step 5, min eig −0.2): the run stops with that reason as a
     # PolymerBlowUp (CLI exit 3), not with NaNs
@@ -367,5 +367,13 @@ def test_oldroyd_scene_breakdown_stops_with_a_named_reason(ob_cache):
     scene = scene_from_dict({**OB_HELIX, "polymer": {"model": "oldroyd-b", "De": 20.0, "gamma": 1.0},
                              "time": {"dt": 0.25, "t_end": 5.0}})
     with pytest.raises(PolymerBlowUp) as e:
-        run(scene, cache_dir=ob_cache)
+        run(scene, out=tmp_path, cache_dir=ob_cache)
     assert "positive definiteness" in e.value.reason and e.value.step >= 1
+    # nothing computed is lost: the series up to the last good step, the reason and provenance
+    import json
+
+    b = json.loads((tmp_path / "breakdown.json").read_text())
+    assert b["reason"] == "conformation lost positive definiteness" and b["min_eigenvalue"] < 0
+    # failed_step (1-based) is the step whose state broke down; the series holds the steps before it
+    assert len(b["series"]["t"]) == b["failed_step"] - 1 >= 1
+    assert b["provenance"]["scene_hash"] == scene.hash() and b["newtonian"]["N0"] > 0
