@@ -320,7 +320,7 @@ def _run_oldroyd(scene: Scene, bm, out: Path | None, timings: dict):
 
             write_json({"scene": scene.to_dict(), "provenance": provenance(scene),
                         "reason": e.reason, "time": e.time, "min_eigenvalue": e.min_eigenvalue,
-                        "failed_step": ob.steps, "newtonian": newt, "series": series},
+                        "failed_step": int(round(e.time / ts.dt)), "newtonian": newt, "series": series},
                        Path(out) / "breakdown.json")
         raise PolymerBlowUp(ob.steps, f"Oldroyd-B: {e}") from None
     timings["time_loop"] = time.perf_counter() - t0
@@ -429,7 +429,7 @@ def _run_sheet(scene: Scene, out: Path | None, timings: dict):
                 from .io.results import provenance, write_json
 
                 write_json({"scene": scene.to_dict(), "provenance": provenance(scene), "reason": e.reason,
-                            "time": e.time, "min_eigenvalue": e.min_eigenvalue, "failed_step": sol.steps,
+                            "time": e.time, "min_eigenvalue": e.min_eigenvalue, "failed_step": int(round(e.time / ts.dt)),
                             "newtonian": obs, "series": series}, Path(out) / "breakdown.json")
             raise PolymerBlowUp(sol.steps, f"Oldroyd-B: {e}") from None
         timings["time_loop"] = time.perf_counter() - t0
