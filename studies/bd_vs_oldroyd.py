@@ -1,29 +1,39 @@
-"""Brownian dynamics against the Oldroyd-B continuum for small dumbbells (issue: Oldroyd-B, item 6).
+"""Brownian dynamics against the Oldroyd-B continuum for small dumbbells (paper Fig. 4b, c).
 
 Hookean dumbbells are an Oldroyd-B fluid when they are small compared with the flow's length scale
 (Gd → 0).  On one helix mesh, from rest, with the same time step and window, compare U/U0 and
-N/N0 of the coupled dumbbells at Gd = 0.0055 (the paper's small-Gd case) with the Oldroyd-B solver.
+N/N0 of the coupled dumbbells at Gd = 0.0055 (the paper's small-Gd case) with the Oldroyd-B solver
+in both its forms: the stress form (τ, BDF2) and the log-conformation form (first order), which
+also holds where the stress form loses positive definiteness.
 
-    python studies/bd_vs_oldroyd.py [--de 0.5 1.0] [--dumbbells 20000] [--t-end 6]   # ~4 min per De
+    python studies/bd_vs_oldroyd.py --de 0.1 0.5 1 1.5 2 --t-end 12 --out results/bd_vs_oldroyd
+    python studies/bd_vs_oldroyd.py                     # De 0.5 and 1, t 6: ~5 min per De on 2 cores
 
-Coarse mesh (r_f = 0.2, box 6, h_body = 0.1): both methods see the same discrete flow operator, so
+Coarse mesh (r_f = 0.2, box 6, h_body = 0.1): all three see the same discrete flow operator, so
 the comparison is of the polymer models, not of the mesh.  The continuum fills the box; the
 dumbbells are seeded in the largest cylinder it holds (r < 3), so only the box's corners lack
 polymer in BD (with the default r < 2.4 BD read N/N0 0.0057 below Oldroyd-B at De = 0.5: the
-polymer beyond r = 2.4 carries ~10 % of the polymer torque, by a two-layer Couette estimate).  The paper's range De = 0.1–2 is a
-longer run of the same script (--de 0.1 0.5 1 1.5 2 --t-end 12).
+polymer beyond r = 2.4 carries ~10 % of the polymer torque, by a two-layer Couette estimate).
 
-Checks: the two agree within 3 standard errors of BD plus 0.1·γ (the Oldroyd-B side is
-deterministic; 0.1·γ allows for the polymer-free corners, ~3 % of the polymer torque, the
-dumbbells' finite size Gd and the depletion at the wall).
+Output (``--out``): ``bd_vs_oldroyd.json`` (table and full transients U/U0(t), N/N0(t) of the three,
+the analogue of the paper's Fig. 4c) and ``transients.png``.
+
+Checks: for De ≤ 1, BD and the log-conformation continuum agree within 3 standard errors of BD
+plus 0.1·γ (the continuum is deterministic; 0.1·γ allows for the polymer-free corners, ~3 % of the
+polymer torque, the dumbbells' finite size Gd and the depletion at the wall); where the stress form
+holds, the two continuum forms agree within 0.1·γ (their discretisations differ at O(h²) and the
+log form's splitting at O(dt)).  Above De = 1 the differences are reported, not asserted (the paper
+sees BD part from Oldroyd-B beyond De ≈ 1.5).
 """
 
 import argparse
 import json
+from pathlib import Path
 
 import numpy as np
 
 from fem_flag import run
+from fem_flag.errors import PolymerBlowUp
 from fem_flag.polymer.coupled import PolymerParams, prepare_helix, run_coupled
 from fem_flag.scene import scene_from_dict
 
@@ -36,13 +46,29 @@ ap.add_argument("--dt", type=float, default=0.02)
 ap.add_argument("--gd", type=float, default=0.0055)
 ap.add_argument("--gamma", type=float, default=0.05)
 ap.add_argument("--seed", type=int, default=3)
+ap.add_argument("--out", type=Path, default=None)
 args = ap.parse_args()
+
 base = {"geometry": {"kind": "helix", "filament_radius": 0.2, "lateral_size": 6.0},
         "mesh": {"h_body": 0.1, "h_far": 1.0}}
+KEYS = ("U_over_U0", "N_over_N0")
 
 # Mesh, problem, solver for the dumbbells (factored once)
 region = 0.5 * base["geometry"]["lateral_size"]
 setup = prepare_helix(scene_from_dict(base), region_radius=region)
+
+
+def continuum(De: float, log: bool) -> dict:
+    """One Oldroyd-B run; a breakdown is a result (its time), not an error."""
+    polymer = {"model": "oldroyd-b", "De": De, "gamma": args.gamma, "log_conformation": log}
+    try:
+        r = run(scene_from_dict({**base, "polymer": polymer, "time": {"dt": args.dt, "t_end": args.t_end}}))
+    except PolymerBlowUp as e:
+        return {"breakdown": e.reason, "step": e.step, "t": e.step * args.dt}
+    o = r.observables
+    return {**{k: o[k] for k in KEYS}, "min_conformation_eigenvalue": o["min_conformation_eigenvalue"],
+            "transient": {k: np.asarray(r.series[k]).tolist() for k in ("t",) + KEYS}}
+
 
 # Main loop
 rows = []
@@ -50,30 +76,57 @@ for De in args.de:
     p = PolymerParams(model="hookean", De=De, Gd=args.gd, gamma=args.gamma, dumbbells=args.dumbbells,
                       seed=args.seed, dt=args.dt, t_end=args.t_end, region_radius=region)
     bd = run_coupled(None, p, progress=False, setup=setup)
-    ob = run(scene_from_dict({**base, "polymer": {"model": "oldroyd-b", "De": De, "gamma": args.gamma},
-                              "time": {"dt": args.dt, "t_end": args.t_end}}))
     row = {"De": De, "window": bd.quasi_steady["window"],
-           "BD": {k: bd.quasi_steady[k] for k in ("U_over_U0", "N_over_N0")},
-           "OB": {k: ob.observables[k] for k in ("U_over_U0", "N_over_N0", "min_conformation_eigenvalue")},
-           "OB_final": {"N_over_N0": float(ob.series["N_over_N0"][-1]), "U_over_U0": float(ob.series["U_over_U0"][-1])},
-           "BD_transient": {"t": np.asarray(bd.series["t"])[::25].tolist(),
-                            "N_over_N0": np.asarray(bd.series["N_over_N0"])[::25].tolist()},
-           "OB_transient": {"t": np.asarray(ob.series["t"])[::25].tolist(),
-                            "N_over_N0": np.asarray(ob.series["N_over_N0"])[::25].tolist()}}
+           "BD": {k: bd.quasi_steady[k] for k in KEYS},
+           "BD_transient": {k: np.asarray(bd.series[k]).tolist() for k in ("t",) + KEYS},
+           "OB": continuum(De, log=False), "OB_log": continuum(De, log=True)}
     rows.append(row)
-    print(json.dumps(row), flush=True)
+    print(json.dumps({k: v for k, v in row.items() if "transient" not in k}, default=str)[:600], flush=True)
 
 # Analysis
-print(f"\n{'De':>5} {'U/U0 BD':>18} {'U/U0 OB':>9} {'N/N0 BD':>20} {'N/N0 OB':>9} {'min eig c':>10}")
+print(f"\n{'De':>4} {'U/U0 BD':>17} {'stress':>8} {'log':>8} {'N/N0 BD':>19} {'stress':>8} {'log':>8}")
 for r in rows:
-    u, n = r["BD"]["U_over_U0"], r["BD"]["N_over_N0"]
-    print(f"{r['De']:>5} {u['mean']:>9.4f} ± {u['se']:.4f} {r['OB']['U_over_U0']:>9.4f} "
-          f"{n['mean']:>10.5f} ± {n['se']:.5f} {r['OB']['N_over_N0']:>9.5f} {r['OB']['min_conformation_eigenvalue']:>10.3f}")
+    cells = [f"{r['De']:>4}"]
+    for k in KEYS:
+        b = r["BD"][k]
+        cells.append(f"{b['mean']:>8.4f} ± {b['se']:.4f}")
+        for form in ("OB", "OB_log"):
+            o = r[form]
+            cells.append(f"{o[k]:>8.4f}" if k in o else f"{'t=' + format(o['t'], '.3g'):>8}")
+    print(" ".join(cells))
+print("(stress: t=… is where that form lost positive definiteness)")
+
+if args.out is not None:
+    args.out.mkdir(parents=True, exist_ok=True)
+    (args.out / "bd_vs_oldroyd.json").write_text(json.dumps({"args": vars(args), "rows": rows}, default=str))
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4))
+    for r, c in zip(rows, plt.cm.viridis(np.linspace(0, 0.9, len(rows)))):
+        for ax, k in zip(axes, KEYS):
+            bt = r["BD_transient"]
+            ax.plot(bt["t"], bt[k], color=c, lw=0.6, alpha=0.6)
+            if "transient" in r["OB_log"]:
+                ot = r["OB_log"]["transient"]
+                ax.plot(ot["t"], ot[k], color=c, lw=2, label=f"De = {r['De']:g}")
+    for ax, k in zip(axes, KEYS):
+        ax.set_xlabel("t ω")
+        ax.set_ylabel(k.replace("_over_", "/"))
+    axes[0].legend(fontsize=8)
+    fig.suptitle(f"BD (thin) and Oldroyd-B log-conformation (thick), Gd = {args.gd}, γ = {args.gamma}")
+    fig.tight_layout()
+    fig.savefig(args.out / "transients.png", dpi=120)
 
 # Checks
 tol = 0.1 * args.gamma
 for r in rows:
-    for k in ("U_over_U0", "N_over_N0"):
-        d = abs(r["BD"][k]["mean"] - r["OB"][k])
-        assert d < 3 * r["BD"][k]["se"] + tol, (r["De"], k, d, r["BD"][k], r["OB"][k])
+    for k in KEYS:
+        if r["De"] <= 1.0:
+            d = abs(r["BD"][k]["mean"] - r["OB_log"][k])
+            assert d < 3 * r["BD"][k]["se"] + tol, (r["De"], k, d, r["BD"][k], r["OB_log"][k])
+        if k in r["OB"]:
+            assert abs(r["OB"][k] - r["OB_log"][k]) < tol, (r["De"], k, r["OB"][k], r["OB_log"][k])
 print("checks passed")

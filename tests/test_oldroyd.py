@@ -377,3 +377,38 @@ def test_oldroyd_scene_breakdown_stops_with_a_named_reason(ob_cache, tmp_path):
     # failed_step (1-based) is the step whose state broke down; the series holds the steps before it
     assert len(b["series"]["t"]) == b["failed_step"] - 1 >= 1
     assert b["provenance"]["scene_hash"] == scene.hash() and b["newtonian"]["N0"] > 0
+
+
+def test_log_conformation_kernel_matches_the_dense_formula():
+    # fem_flag.kernels.conformation.local_step against the same formula written with numpy
+    # (eigh, solve): random SPD conformations with eigenvalues over e^{±3} and gradients of size ~1,
+    # 2-D and 3-D; agreement to round-off (1e-10 relative to |ψ|, Jacobi vs LAPACK).
+    from fem_flag.kernels.conformation import exp_sym, local_step
+
+    rng = np.random.default_rng(3)
+    for d in (2, 3):
+        n, dt, lam = 200, 0.05, 0.7
+        A = rng.normal(size=(n, d, d))
+        psi = 1.5 * (A + A.transpose(0, 2, 1))
+        G = rng.normal(size=(n, d, d))
+        w, V = np.linalg.eigh(psi)
+        C = np.einsum("nij,nj,nkj->nik", V, np.exp(w), V)
+        I = np.eye(d)
+        F = np.linalg.solve(I - 0.5 * dt * G, I + 0.5 * dt * G)
+        Fh = np.linalg.solve(I - 0.25 * dt * G, I + 0.25 * dt * G)
+        e = np.exp(-dt / lam)
+        Cs = e * np.einsum("nij,njk,nlk->nil", F, C, F) + (1 - e) * np.einsum("nij,nkj->nik", Fh, Fh)
+        w2, V2 = np.linalg.eigh(0.5 * (Cs + Cs.transpose(0, 2, 1)))
+        ref = np.einsum("nij,nj,nkj->nik", V2, np.log(w2), V2)
+        out, wmm = np.empty_like(psi), np.empty((n, 2))
+        local_step(psi, G, dt, lam, out, wmm)
+        assert np.abs(out - ref).max() < 1e-10 * np.abs(ref).max()
+        assert np.allclose(wmm[:, 0], w2[:, 0], rtol=1e-10) and np.allclose(wmm[:, 1], w2[:, -1], rtol=1e-10)
+        E, wmax = np.empty_like(psi), np.empty(n)
+        exp_sym(psi, E, wmax)
+        assert np.abs(E - C).max() < 1e-10 * np.abs(C).max() and np.allclose(wmax, w[:, -1], rtol=1e-12)
+    # c = I (ψ = 0, all eigenvalues equal) at rest stays I
+    z = np.zeros((4, 3, 3))
+    out, wmm = np.empty_like(z), np.empty((4, 2))
+    local_step(z, np.zeros((4, 3, 3)), 0.1, 1.0, out, wmm)
+    assert np.abs(out).max() < 1e-15

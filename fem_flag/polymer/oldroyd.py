@@ -66,17 +66,23 @@ positive definiteness of c in the τ formulation is how advection of steep
 exponential stress layers breaks down at high De.  Here one step is a Lie
 splitting of the constitutive equation into its local part and advection::
 
-    1. local:     c* = exact solution over dt of dc/dt = Gⁿ c + c Gⁿᵀ + (I − c)/λ
-                  at every stress node from cⁿ = exp ψⁿ (Gⁿ frozen; one matrix
-                  exponential per node; c* is SPD whenever cⁿ is)
+    1. local:     c* advances dc/dt = ∇uⁿ c + c ∇uⁿᵀ + (I − c)/λ over dt from
+                  cⁿ = exp ψⁿ at every quadrature point (∇uⁿ of the P2 velocity,
+                  frozen): c* = e^{−dt/λ} F c Fᵀ + (1 − e^{−dt/λ}) F_h F_hᵀ with F the
+                  (1,1) Padé propagator (I − ∇u dt/2)⁻¹(I + ∇u dt/2) (exact for
+                  simple shear) and F_h the one of dt/2 (midpoint rule for the
+                  relaxation integral): local error O(dt³), and c* is SPD whenever
+                  cⁿ is, at any dt (numba kernel, fem_flag.kernels.conformation)
     2. advection: (ψⁿ⁺¹ − log c*)/dt + u·∇ψⁿ⁺¹ = 0, SUPG, one scalar operator
                   for all components (factored once per step, multi-RHS solve)
     3. τⁿ⁺¹ = (η_p/λ)(exp ψⁿ⁺¹ − I); then momentum and G as above.
 
-The local step in c is equivalent to FK's decomposition of ∇u into rotation,
-stretch and the c⁻¹-weighted part (it solves the same ODE, exactly rather than
-by their explicit update, so the stiff relaxation term e^{−ψ}/λ of small
-eigenvalues sets no step limit).  The splitting is first order in dt and,
+The local step in c solves the same ODE as FK's decomposition of ∇u into
+rotation, stretch and the c⁻¹-weighted part, but implicitly-congruently rather
+than by their explicit update of ψ, so the stiff relaxation term e^{−ψ}/λ of
+small eigenvalues sets no step limit.  Doing it at the quadrature points and
+letting the advection solve project ψ* back onto P1 avoids a nodal value of the
+projected gradient (poor at walls).  The splitting is first order in dt and,
 unlike the τ scheme, its steady state carries an O(dt) splitting error:
 use a dt that has been shown small enough (time-step study) rather than the
 large pseudo-time steps :meth:`steady` takes by default.  A ψ eigenvalue
@@ -842,49 +848,33 @@ class OldroydBSolver:
     def _nodal_components(self, T):
         return np.stack([T[:, i, j] for (i, j) in self.comps])
 
-    def _local_conformation_step(self, C, G, dt):
-        """Advance dc/dt = G c + c Gᵀ + (I − c)/λ over dt with G frozen, at many points at once.
+    def _exp_nodal(self, psi_r):
+        """exp ψ at every stress node, (ns, d, d), and the largest eigenvalue of ψ."""
+        from fem_flag.kernels.conformation import exp_sym
 
-        The exact solution is e^{−dt/λ} F c Fᵀ + (1/λ)∫₀^dt e^{−s/λ} F(s)F(s)ᵀ ds with
-        F(s) = e^{Gs}.  Here F is its (1,1) Padé approximant (I − Gdt/2)⁻¹(I + Gdt/2)
-        (exact for the nilpotent G of simple shear) and the integral takes the
-        midpoint F(dt/2): (1 − e^{−dt/λ}) F_h F_hᵀ.  Both terms are congruences of
-        SPD matrices with positive weights, so c* is SPD whenever c is, at any dt;
-        the local error is O(dt³).
-        """
-        d, lam = self.dim, self.lam
-        I = np.eye(d)
-
-        def pade(a):
-            return np.linalg.solve(I - a * G, I + a * G)
-
-        F, Fh = pade(0.5 * dt), pade(0.25 * dt)
-        e = np.exp(-dt / lam)
-        c = e * np.einsum("nij,njk,nlk->nil", F, C, F) + (1 - e) * np.einsum("nij,nkj->nik", Fh, Fh)
-        return 0.5 * (c + c.transpose(0, 2, 1))
-
-    @staticmethod
-    def _sym_fun(T, fun):
-        """fun applied to the eigenvalues of symmetric matrices T (n, d, d)."""
-        w, V = np.linalg.eigh(T)
-        return np.einsum("nij,nj,nkj->nik", V, fun(w), V), w
+        P = np.ascontiguousarray(self._nodal_tensor(psi_r))
+        C, wmax = np.empty_like(P), np.empty(P.shape[0])
+        exp_sym(P, C, wmax)
+        return C, float(wmax.max())
 
     def _step_log(self, dt: float) -> None:
         """One Lie-split log-conformation step (module docstring)."""
         t0 = time.perf_counter()
         d, nc = self.dim, self.ncomp
         # local step at the quadrature points: ψⁿ interpolated, ∇uⁿ of the P2 velocity itself
+        # (fem_flag.kernels.conformation.local_step: Padé propagator, midpoint relaxation)
+        from fem_flag.kernels.conformation import local_step
+
         psi_q = self._at_quad_s(self.psi_r)  # (nc, ne, nq)
         shape = psi_q.shape[1:]
-        Pq = self._nodal_tensor(psi_q.reshape(nc, -1))
-        C, _ = self._sym_fun(Pq, np.exp)
+        Pq = np.ascontiguousarray(self._nodal_tensor(psi_q.reshape(nc, -1)))
         uq = self.u_r[:, self._edofs_u]  # (dim, nbu, ne)
-        Gq = np.einsum("bjeq,ibe->eqij", self._dphiu, uq).reshape(-1, d, d)
-        Cs = self._local_conformation_step(C, Gq, dt)
-        w, V = np.linalg.eigh(Cs)
-        if not np.all(np.isfinite(w)) or w.min() <= 0:
+        Gq = np.ascontiguousarray(np.einsum("bjeq,ibe->eqij", self._dphiu, uq).reshape(-1, d, d))
+        out, wmm = np.empty_like(Pq), np.empty((Pq.shape[0], 2))
+        local_step(Pq, Gq, float(dt), self.lam, out, wmm)
+        if not (np.all(np.isfinite(out)) and wmm[:, 0].min() > 0):
             raise ViscoelasticBreakdown("non-finite", self.time + dt, detail="local conformation step")
-        psi_star = self._nodal_components(np.einsum("nij,nj,nkj->nik", V, np.log(w), V)).reshape((nc,) + shape)
+        psi_star = self._nodal_components(out).reshape((nc,) + shape)
         t1 = time.perf_counter()
         self.timings["local_step"] = self.timings.get("local_step", 0.0) + t1 - t0
         A, wt = self._assemble_log_advection(self.u_r, dt)
@@ -904,11 +894,11 @@ class OldroydBSolver:
         self.timings["solve_stress"] += time.perf_counter() - t3
         if not np.all(np.isfinite(psi_new)):
             raise ViscoelasticBreakdown("non-finite", self.time + dt, detail="log-conformation advection")
-        Cn, w = self._sym_fun(self._nodal_tensor(psi_new), np.exp)
-        if w.max() > LOG_EIG_MAX:
+        Cn, wmax = self._exp_nodal(psi_new)
+        if wmax > LOG_EIG_MAX:
             raise ViscoelasticBreakdown(
                 "log-conformation diverged", self.time + dt,
-                detail=f"max eig(log c) = {w.max():.3g} > {LOG_EIG_MAX:g}",
+                detail=f"max eig(log c) = {wmax:.3g} > {LOG_EIG_MAX:g}",
             )
         tau_new = (self.eta_p / self.lam) * self._nodal_components(Cn - np.eye(d))
         state = (self.tau_r, self.u_r, self.p_r, self.G_r, self._x)
