@@ -1,14 +1,16 @@
 """Oldroyd-B solver timings: time per step and per phase.
 
 Cases: (a) 2-D confined cylinder (gmsh triangles), (b) coarse 3-D box with a
-penalty body (structured tets), (c) optionally the default helix mesh
-(``fem_flag.load_scene('helix-newtonian')``, ~21 k tets) for one or two steps.
+penalty body (structured tets), (c) ``--helix``: the helix scene's own set-up on
+the default mesh, De = 1, dt = 0.05, three steps of each form (stress, log);
+(d) ``--helix-run``: the issue's target, a helix Oldroyd-B run at De = 1 to
+quasi-steady state in <= 10 minutes on 2 cores (log form, dt = 0.05, t = 4).
 
 Phases (seconds, from ``OldroydBSolver.timings``): setup (assembly + Stokes
 factorization, once), assemble_stress, factor_stress, solve_stress,
 stokes_solve (back-solve), projection (G), monitor.
 
-Usage:  python benchmarks/oldroyd.py [--helix] [--steps 10]
+Usage:  python benchmarks/oldroyd.py [--helix] [--helix-run] [--steps 10] [--out FILE.json]
 """
 
 import argparse
@@ -61,32 +63,61 @@ def case_3d(steps, n=8):
     return report(f"3-D box {m.t.shape[1]} tets", s, steps, time.perf_counter() - t0)
 
 
-def case_helix(steps):
+def case_helix(steps, log):
+    """The helix scene's own Oldroyd-B set-up (fem_flag.simulation), De = 1, dt = 0.05."""
     import fem_flag
 
-    bm = fem_flag.simulation.build_mesh(fem_flag.load_scene("helix-newtonian"))
-    mesh = bm.mesh
+    form = "log-conformation" if log else "stress (BDF2)"
+    sc = fem_flag.load_scene("helix-newtonian").with_updates(
+        polymer={"model": "oldroyd-b", "De": 1.0, "log_conformation": log}, time={"dt": 0.05, "t_end": 0.05 * steps})
     t0 = time.perf_counter()
-    phi = 0.27 * np.pi
-    s = OldroydBSolver(mesh, eta_s=1.0, eta_p=0.05, lam=1.0, period=bm.period, body_cells="body",
-                       # held rotation about x, material sliding along the tangent (DESIGN §2)
-                       body_velocity=lambda x: np.array([np.cos(phi) + 0 * x[0], -x[2], x[1]]),
-                       penalty=1e-7, breakdown_eigenvalue=-np.inf)
-    print(f"helix setup {time.perf_counter() - t0:.1f} s", flush=True)
+    r = fem_flag.run(sc)
+    wall = time.perf_counter() - t0
+    t = r.polymer["solver"]["timings"]
+    per = {k: t.get(k, 0.0) / steps for k in PHASES + ("local_step",)}
+    row = dict(case=f"helix default mesh, {form}", cells=r.mesh_info["cells"], per_step=r.timings["time_loop"] / steps,
+               setup=r.timings["newtonian"] + r.timings["oldroyd_setup"], wall=wall,
+               **{f"per_step_{k}": v for k, v in per.items()})
+    print(f"{row['case']}: {row['cells']} cells; set-up {row['setup']:.1f} s (Newtonian reference + Oldroyd-B); "
+          f"{row['per_step']:.2f} s/step = " + ", ".join(f"{k} {v:.3f}" for k, v in per.items() if v), flush=True)
+    return row
+
+
+def helix_to_quasi_steady(t_end=4.0, dt=0.05):
+    """Target: a helix Oldroyd-B run to quasi-steady state at De = 1 in <= 10 minutes on 2 cores.
+
+    Quasi-steady: N/N0 at t_end within 1e-3 of its value one relaxation time earlier
+    (measured on this mesh: 1.03664 at t = 4 against 1.03671 at t = 8).
+    """
+    import fem_flag
+
+    sc = fem_flag.load_scene("helix-newtonian").with_updates(
+        polymer={"model": "oldroyd-b", "De": 1.0, "log_conformation": True}, time={"dt": dt, "t_end": t_end})
     t0 = time.perf_counter()
-    s.run(steps * 0.0025, 0.0025, monitor_every=1)
-    return report("helix (default mesh)", s, steps, time.perf_counter() - t0)
+    r = fem_flag.run(sc)
+    wall = time.perf_counter() - t0
+    tt, n = np.asarray(r.series["t"]), np.asarray(r.series["N_over_N0"])
+    drift = abs(n[-1] - np.interp(t_end - 1.0, tt, n))
+    row = dict(case="helix De 1 to quasi-steady (log form)", wall=wall, t_end=t_end, dt=dt, N_over_N0=float(n[-1]),
+               U_over_U0=float(r.series["U_over_U0"][-1]), drift_last_lambda=float(drift),
+               target_seconds=600.0, met=bool(wall <= 600.0 and drift < 1e-3))
+    print(f"{row['case']}: {wall:.0f} s wall (target 600 s), N/N0 {row['N_over_N0']:.5f}, U/U0 {row['U_over_U0']:.5f}, "
+          f"|ΔN/N0| over the last λ {drift:.1e}: target {'met' if row['met'] else 'NOT met'}", flush=True)
+    return row
 
 
 if __name__ == "__main__":
     ap = argparse.ArgumentParser()
     ap.add_argument("--steps", type=int, default=10)
-    ap.add_argument("--helix", action="store_true")
+    ap.add_argument("--helix", action="store_true", help="per-step phases of both forms on the default helix mesh")
+    ap.add_argument("--helix-run", action="store_true", help="the De = 1 run to quasi-steady against its target")
     ap.add_argument("--out", default=None)
     a = ap.parse_args()
     rows = [case_2d(a.steps), case_3d(a.steps)]
     if a.helix:
-        rows.append(case_helix(2))
+        rows += [case_helix(3, log=False), case_helix(3, log=True)]
+    if a.helix_run:
+        rows.append(helix_to_quasi_steady())
     if a.out:
         with open(a.out, "w") as fh:
             json.dump(rows, fh, indent=1)

@@ -6,7 +6,7 @@ N/N0 of the coupled dumbbells at Gd = 0.0055 (the paper's small-Gd case) with th
 in both its forms: the stress form (τ, BDF2) and the log-conformation form (first order), which
 also holds where the stress form loses positive definiteness.
 
-    python studies/bd_vs_oldroyd.py --de 0.1 0.5 1 1.5 2 --t-end 12 --out results/bd_vs_oldroyd
+    python studies/bd_vs_oldroyd.py --de 0.1 0.5 1 1.5 2 --t-end 12 --out results/bd_vs_oldroyd   # ~1 h
     python studies/bd_vs_oldroyd.py                     # De 0.5 and 1, t 6: ~5 min per De on 2 cores
 
 Coarse mesh (r_f = 0.2, box 6, h_body = 0.1): all three see the same discrete flow operator, so
@@ -58,13 +58,22 @@ region = 0.5 * base["geometry"]["lateral_size"]
 setup = prepare_helix(scene_from_dict(base), region_radius=region)
 
 
+def steps_for(De: float) -> tuple[float, float]:
+    """dt ≤ λ/20 and t_end ≤ 12 λ (at least 3): the explicit dumbbell–flow coupling with 2·10⁴
+    dumbbells and self-exclusion is unstable at dt = λ/5 (measured at De = 0.1: blow-up at step 18;
+    stable at λ/20, or with 8·10⁴ dumbbells: the flow driven by the stress noise, which grows as
+    1/De at fixed N, stretches the dumbbells faster than they relax)."""
+    return min(args.dt, De / 20), min(args.t_end, max(3.0, 12 * De))
+
+
 def continuum(De: float, log: bool) -> dict:
     """One Oldroyd-B run; a breakdown is a result (its time), not an error."""
+    dt, t_end = steps_for(De)
     polymer = {"model": "oldroyd-b", "De": De, "gamma": args.gamma, "log_conformation": log}
     try:
-        r = run(scene_from_dict({**base, "polymer": polymer, "time": {"dt": args.dt, "t_end": args.t_end}}))
+        r = run(scene_from_dict({**base, "polymer": polymer, "time": {"dt": dt, "t_end": t_end}}))
     except PolymerBlowUp as e:
-        return {"breakdown": e.reason, "step": e.step, "t": e.step * args.dt}
+        return {"breakdown": e.reason, "step": e.step, "t": e.step * dt}
     o = r.observables
     return {**{k: o[k] for k in KEYS}, "min_conformation_eigenvalue": o["min_conformation_eigenvalue"],
             "transient": {k: np.asarray(r.series[k]).tolist() for k in ("t",) + KEYS}}
@@ -73,10 +82,11 @@ def continuum(De: float, log: bool) -> dict:
 # Main loop
 rows = []
 for De in args.de:
+    dt, t_end = steps_for(De)
     p = PolymerParams(model="hookean", De=De, Gd=args.gd, gamma=args.gamma, dumbbells=args.dumbbells,
-                      seed=args.seed, dt=args.dt, t_end=args.t_end, region_radius=region)
+                      seed=args.seed, dt=dt, t_end=t_end, region_radius=region)
     bd = run_coupled(None, p, progress=False, setup=setup)
-    row = {"De": De, "window": bd.quasi_steady["window"],
+    row = {"De": De, "dt": dt, "t_end": t_end, "window": bd.quasi_steady["window"],
            "BD": {k: bd.quasi_steady[k] for k in KEYS},
            "BD_transient": {k: np.asarray(bd.series[k]).tolist() for k in ("t",) + KEYS},
            "OB": continuum(De, log=False), "OB_log": continuum(De, log=True)}

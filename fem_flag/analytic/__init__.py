@@ -12,9 +12,12 @@ spheroid
 swimming
     Flagellum + body + motor model (Eqs. 23-30), linear solve and closed forms
     (Eq. 29 corrected).
+sheet
+    Taylor's swimming sheet (series for transverse and inextensible
+    kinematics) and Lauga's small-amplitude Oldroyd-B ratio.
 """
 
-from . import rft, spheroid, swimming
+from . import rft, sheet, spheroid, swimming
 from .rft import force_free_torque, resistance_coefficients, swimming_speed
 from .spheroid import drag_axial_exact, slender_relative_error, torque_axial_exact
 from .swimming import optimal_viscosity_ratio, solve_bacterium
@@ -25,6 +28,7 @@ __all__ = [
     "optimal_viscosity_ratio",
     "resistance_coefficients",
     "rft",
+    "sheet",
     "slender_relative_error",
     "solve_bacterium",
     "spheroid",

@@ -1,4 +1,4 @@
-"""Mesh generators (gmsh/OpenCASCADE) for the flagellum and cell-body scenes.
+"""Mesh generators (gmsh/OpenCASCADE) for the flagellum and cell-body scenes, and the 2-D sheet.
 
 Public API
 ----------
@@ -6,6 +6,9 @@ helix_mesh, helix_volume
     One pitch of a helical filament in an x-periodic box.
 spheroid_mesh, spheroid_volume
     A spheroid in a box or a coaxial tube, optionally x-periodic.
+sheet_mesh
+    One wavelength of a swimming sheet between walls (2-D, mapped structured
+    triangles, not gmsh: the sheet's surfaces are mesh lines).
 BodyMesh
     Result object (skfem mesh with named subdomains/boundaries, period,
     cache path, stats, bounds).
@@ -25,6 +28,7 @@ from .common import (
     tet_volumes,
 )
 from .helix import helix_mesh, helix_volume
+from .sheet import sheet_mesh
 from .spheroid import spheroid_mesh, spheroid_volume
 
 __all__ = [
@@ -34,6 +38,7 @@ __all__ = [
     "helix_volume",
     "load_msh",
     "periodic_node_pairs",
+    "sheet_mesh",
     "spheroid_mesh",
     "spheroid_volume",
     "tet_volumes",
