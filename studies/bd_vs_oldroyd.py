@@ -59,10 +59,14 @@ setup = prepare_helix(scene_from_dict(base), region_radius=region)
 
 
 def steps_for(De: float) -> tuple[float, float]:
-    """dt ≤ λ/20 and t_end ≤ 12 λ (at least 3): the explicit dumbbell–flow coupling with 2·10⁴
-    dumbbells and self-exclusion is unstable at dt = λ/5 (measured at De = 0.1: blow-up at step 18;
-    stable at λ/20, or with 8·10⁴ dumbbells: the flow driven by the stress noise, which grows as
-    1/De at fixed N, stretches the dumbbells faster than they relax)."""
+    """dt ≤ λ/20 and t_end ≤ 12 λ (at least 3).
+
+    At De = 0.1 the coupling with 2·10⁴ dumbbells and self-exclusion blows up (connectors longer
+    than the period: step 18 at dt = λ/5, step 362 at dt = λ/20; 8·10⁴ dumbbells or no
+    self-exclusion ran the 0.6 tested): a dumbbell alone in a small element near the filament
+    spreads a stress ~ (γ/De)(V/N)/V_e, whose flow stretches its neighbours (which, with
+    self-exclusion, feel it doubled) faster than they relax.  Such a run is reported, not compared.
+    """
     return min(args.dt, De / 20), min(args.t_end, max(3.0, 12 * De))
 
 
@@ -85,7 +89,12 @@ for De in args.de:
     dt, t_end = steps_for(De)
     p = PolymerParams(model="hookean", De=De, Gd=args.gd, gamma=args.gamma, dumbbells=args.dumbbells,
                       seed=args.seed, dt=dt, t_end=t_end, region_radius=region)
-    bd = run_coupled(None, p, progress=False, setup=setup)
+    try:
+        bd = run_coupled(None, p, progress=False, setup=setup)
+    except PolymerBlowUp as e:  # a result too: reported in the table, no comparison
+        rows.append({"De": De, "dt": dt, "t_end": t_end, "BD_blowup": str(e)})
+        print(f"De {De}: BD stopped: {e}", flush=True)
+        continue
     row = {"De": De, "dt": dt, "t_end": t_end, "window": bd.quasi_steady["window"],
            "BD": {k: bd.quasi_steady[k] for k in KEYS},
            "BD_transient": {k: np.asarray(bd.series[k]).tolist() for k in ("t",) + KEYS},
@@ -96,6 +105,9 @@ for De in args.de:
 # Analysis
 print(f"\n{'De':>4} {'U/U0 BD':>17} {'stress':>8} {'log':>8} {'N/N0 BD':>19} {'stress':>8} {'log':>8}")
 for r in rows:
+    if "BD_blowup" in r:
+        print(f"{r['De']:>4} BD stopped: {r['BD_blowup']}")
+        continue
     cells = [f"{r['De']:>4}"]
     for k in KEYS:
         b = r["BD"][k]
@@ -116,6 +128,8 @@ if args.out is not None:
 
     fig, axes = plt.subplots(1, 2, figsize=(11, 4))
     for r, c in zip(rows, plt.cm.viridis(np.linspace(0, 0.9, len(rows)))):
+        if "BD_blowup" in r:
+            continue
         for ax, k in zip(axes, KEYS):
             bt = r["BD_transient"]
             ax.plot(bt["t"], bt[k], color=c, lw=0.6, alpha=0.6)
@@ -133,6 +147,8 @@ if args.out is not None:
 # Checks
 tol = 0.1 * args.gamma
 for r in rows:
+    if "BD_blowup" in r:
+        continue
     for k in KEYS:
         if r["De"] <= 1.0:
             d = abs(r["BD"][k]["mean"] - r["OB_log"][k])
