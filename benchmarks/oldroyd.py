@@ -4,7 +4,7 @@ Cases: (a) 2-D confined cylinder (gmsh triangles), (b) coarse 3-D box with a
 penalty body (structured tets), (c) ``--helix``: the helix scene's own set-up on
 the default mesh, De = 1, dt = 0.05, three steps of each form (stress, log);
 (d) ``--helix-run``: the issue's target, a helix Oldroyd-B run at De = 1 to
-quasi-steady state in <= 10 minutes on 2 cores (log form, dt = 0.05, t = 4).
+quasi-steady state in <= 10 minutes on 2 cores (log form, dt = 0.025, t = 4).
 
 Phases (seconds, from ``OldroydBSolver.timings``): setup (assembly + Stokes
 factorization, once), assemble_stress, factor_stress, solve_stress,
@@ -83,11 +83,12 @@ def case_helix(steps, log):
     return row
 
 
-def helix_to_quasi_steady(t_end=4.0, dt=0.05):
+def helix_to_quasi_steady(t_end=4.0, dt=0.025):
     """Target: a helix Oldroyd-B run to quasi-steady state at De = 1 in <= 10 minutes on 2 cores.
 
     Quasi-steady: N/N0 at t_end within 1e-3 of its value one relaxation time earlier
-    (measured on this mesh: 1.03664 at t = 4 against 1.03671 at t = 8).
+    (measured on this mesh: 1.03664 at t = 4 against 1.03671 at t = 8, dt 0.05).  dt = 0.025: the
+    splitting error of N/N0 is 7e-4 there (1.3e-3 at 0.05; studies/oldroyd_timestep.py).
     """
     import fem_flag
 

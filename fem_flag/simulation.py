@@ -257,6 +257,18 @@ def _run_dumbbells(scene: Scene, bm, out: Path | None, timings: dict):
     return problem, solver, obs, fields, res.series, polymer, structure
 
 
+def _write_breakdown(out, scene: Scene, e, newtonian: dict, series: dict) -> None:
+    """Keep what an Oldroyd-B run computed before it broke down: ``out/breakdown.json`` with the
+    reason, the failing step (1-based), the Newtonian reference and the series before that step."""
+    if out is None:
+        return
+    from .io.results import provenance, write_json
+
+    write_json({"scene": scene.to_dict(), "provenance": provenance(scene), "reason": e.reason, "time": e.time,
+                "min_eigenvalue": e.min_eigenvalue, "failed_step": int(round(e.time / scene.time.dt)),
+                "newtonian": newtonian, "series": series}, Path(out) / "breakdown.json")
+
+
 def _run_oldroyd(scene: Scene, bm, out: Path | None, timings: dict):
     """Oldroyd-B continuum (fem_flag.polymer.oldroyd, DEVSS-G/SUPG; BDF2, or first-order
     log-conformation with ``polymer.log_conformation``) on a helix scene (torque,
@@ -315,13 +327,7 @@ def _run_oldroyd(scene: Scene, bm, out: Path | None, timings: dict):
         with tqdm(total=n_steps, desc="Oldroyd-B", unit="step", mininterval=1.0) as bar:
             ob.run(ts.t_end, ts.dt, monitor_every=1, callback=lambda sol: (record(sol), bar.update(1)))
     except ViscoelasticBreakdown as e:
-        if out is not None:  # keep what was computed: the series up to the last good step
-            from .io.results import provenance, write_json
-
-            write_json({"scene": scene.to_dict(), "provenance": provenance(scene),
-                        "reason": e.reason, "time": e.time, "min_eigenvalue": e.min_eigenvalue,
-                        "failed_step": int(round(e.time / ts.dt)), "newtonian": newt, "series": series},
-                       Path(out) / "breakdown.json")
+        _write_breakdown(out, scene, e, newt, series)
         raise PolymerBlowUp(ob.steps, f"Oldroyd-B: {e}") from None
     timings["time_loop"] = time.perf_counter() - t0
     out = {k: np.asarray(v, dtype=float) for k, v in series.items()}
@@ -425,12 +431,7 @@ def _run_sheet(scene: Scene, out: Path | None, timings: dict):
             with tqdm(total=n_steps, desc="Oldroyd-B sheet", unit="step", mininterval=1.0) as bar:
                 sol.run(ts.t_end, ts.dt, monitor_every=1, callback=lambda s: (record(s), bar.update(1)))
         except ViscoelasticBreakdown as e:
-            if out is not None:
-                from .io.results import provenance, write_json
-
-                write_json({"scene": scene.to_dict(), "provenance": provenance(scene), "reason": e.reason,
-                            "time": e.time, "min_eigenvalue": e.min_eigenvalue, "failed_step": int(round(e.time / ts.dt)),
-                            "newtonian": obs, "series": series}, Path(out) / "breakdown.json")
+            _write_breakdown(out, scene, e, obs, series)
             raise PolymerBlowUp(sol.steps, f"Oldroyd-B: {e}") from None
         timings["time_loop"] = time.perf_counter() - t0
         series = {k: np.asarray(v, dtype=float) for k, v in series.items()}

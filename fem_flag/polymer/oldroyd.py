@@ -697,14 +697,8 @@ class OldroydBSolver:
         lam, dim, nc = self.lam, self.dim, self.ncomp
         uq = self._at_quad_u(u_r) + self.advection_drift[:, None, None]  # advecting velocity (dim, ne, nq)
         Gq = self._at_quad_s(G_r)  # (dim, dim, ne, nq)
-        phi, dphi, dx = self._phi, self._dphi, self._dx
-        adv = np.einsum("deq,ideq->ieq", uq, dphi)  # u·∇φ_i
-        if self.supg and lam > 0:
-            speed = np.sqrt(np.sum(uq**2, axis=0))
-            delta = lam * self._h / np.sqrt((2 * lam * speed) ** 2 + self._h**2)
-            test = phi + delta * adv
-        else:
-            test = phi
+        phi, dx = self._phi, self._dx
+        test, adv = self._supg_test(uq)  # φ + δ u·∇φ (φ if λ = 0) and u·∇φ
         c0 = 1.0 + (lam * a0 / dt if lam > 0 else 0.0)
         trial = c0 * phi + lam * adv
         wt = test * dx  # (nb, ne, nq)
@@ -821,7 +815,7 @@ class OldroydBSolver:
     def _supg_test(self, uq):
         """Test functions φ + δ u·∇φ (SUPG weight as in the stress equation) and u·∇φ."""
         adv = np.einsum("deq,ideq->ieq", uq, self._dphi)
-        if not self.supg:
+        if not self.supg or self.lam == 0:
             return self._phi, adv
         lam = self.lam
         speed = np.sqrt(np.sum(uq**2, axis=0))
@@ -997,10 +991,7 @@ class OldroydBSolver:
             return 1.0
         if self.log_conformation:  # c = exp ψ: its eigenvalues are exp of ψ's
             return float(np.exp(np.linalg.eigvalsh(self._nodal_tensor(self.psi_r))[:, 0].min()))
-        T = np.empty((self.ns, self.dim, self.dim))
-        for c, (i, j) in enumerate(self.comps):
-            T[:, i, j] = T[:, j, i] = self.tau_r[c]
-        C = np.eye(self.dim) + (self.lam / self.eta_p) * T
+        C = np.eye(self.dim) + (self.lam / self.eta_p) * self._nodal_tensor(self.tau_r)
         return float(np.linalg.eigvalsh(C)[:, 0].min())
 
     # ------------------------------------------------------------ observables
