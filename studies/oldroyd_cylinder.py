@@ -12,7 +12,11 @@ extrapolated; Hulsen, Fattal & Kupferman 2005, JNNFM 127, 27, agree to 0.01):
 (from the literature as remembered: the search tool found both papers but no
 table excerpt, so these four numbers are not re-confirmed here).
 
-Usage:  python studies/oldroyd_cylinder.py [--levels 0.1,0.05,0.025] [--wi 0,0.1,0.3,0.6]
+Usage:  python studies/oldroyd_cylinder.py [--levels 0.1,0.05,0.025] [--wi 0,0.1,0.3,0.6] [--log]
+
+``--log`` adds the log-conformation form for Wi > 0: it is time-stepped at ``--log-dt`` (its
+steady state carries the O(dt) splitting error, so no large pseudo-time steps) to t = 10 λ, and
+reported next to the stress form; the checks stay on the stress form.
 """
 
 # %% Parameters
@@ -33,6 +37,8 @@ ap.add_argument("--levels", default="0.1,0.05")
 ap.add_argument("--wi", default="0,0.1,0.3,0.6")
 ap.add_argument("--dt", type=float, default=0.2)
 ap.add_argument("--out", default=None)
+ap.add_argument("--log", action="store_true", help="also run the log-conformation form")
+ap.add_argument("--log-dt", type=float, default=0.02)
 args = ap.parse_args()
 levels = [float(h) for h in args.levels.split(",")]
 wis = [float(w) for w in args.wi.split(",")]
@@ -81,6 +87,18 @@ for h in levels:
         err = f"{100 * (row['K'] - pub) / pub:+.3f} %" if pub else ""
         print(f"h={h:<6} cells={row['cells']:<6} Wi={wi:<4} K={row['K']:.3f} (published {pub}) {err} "
               f"min eig(c)={row['min_eig']:.3f} steps={row['steps']} {row['seconds']:.0f} s {status}", flush=True)
+        if args.log and wi > 0:
+            t1 = time.perf_counter()
+            sl = OldroydBSolver(mesh, eta_s=BETA, eta_p=1 - BETA, lam=wi * R / U, log_conformation=True,
+                                dirichlet={"inlet": inflow, "walls": [0, 0], "cylinder": [0, 0]})
+            try:
+                sl.run(10 * wi * R / U, args.log_dt, monitor_every=10)
+                row["K_log"], row["log_status"] = float(sl.force("cylinder")[0]), "t = 10 λ"
+            except ViscoelasticBreakdown as e:
+                row["K_log"], row["log_status"] = float("nan"), f"breakdown: {e.reason} at t = {e.time:.3g}"
+            row["log_seconds"] = time.perf_counter() - t1
+            print(f"    log form (dt {args.log_dt}): K = {row['K_log']:.3f} ({row['log_status']}, "
+                  f"{row['log_seconds']:.0f} s)", flush=True)
 
 if args.out:
     with open(args.out, "w") as fh:
