@@ -46,6 +46,9 @@ ap.add_argument("--dt", type=float, default=0.02)
 ap.add_argument("--gd", type=float, default=0.0055)
 ap.add_argument("--gamma", type=float, default=0.05)
 ap.add_argument("--seed", type=int, default=3)
+ap.add_argument("--model", choices=["hookean", "fene"], default="hookean",
+                help="fene with a large b bounds the few dumbbells that Hookean springs let stretch without limit")
+ap.add_argument("--b", type=float, default=None, help="FENE b = H Q_m²/k_BT")
 ap.add_argument("--out", type=Path, default=None)
 args = ap.parse_args()
 
@@ -87,40 +90,45 @@ def continuum(De: float, log: bool) -> dict:
 rows = []
 for De in args.de:
     dt, t_end = steps_for(De)
-    p = PolymerParams(model="hookean", De=De, Gd=args.gd, gamma=args.gamma, dumbbells=args.dumbbells,
-                      seed=args.seed, dt=dt, t_end=t_end, region_radius=region)
+    p = PolymerParams(model=args.model, De=De, Gd=args.gd, gamma=args.gamma, dumbbells=args.dumbbells,
+                      seed=args.seed, dt=dt, t_end=t_end, region_radius=region, b=args.b)
+    row = {"De": De, "dt": dt, "t_end": t_end}
     try:
         bd = run_coupled(None, p, progress=False, setup=setup)
+        row.update({"window": bd.quasi_steady["window"], "BD": {k: bd.quasi_steady[k] for k in KEYS},
+                    "BD_transient": {k: np.asarray(bd.series[k]).tolist() for k in ("t",) + KEYS}})
     except PolymerBlowUp as e:  # a result too: reported in the table, no comparison
-        rows.append({"De": De, "dt": dt, "t_end": t_end, "BD_blowup": str(e)})
+        row["BD_blowup"] = str(e)
         print(f"De {De}: BD stopped: {e}", flush=True)
-        continue
-    row = {"De": De, "dt": dt, "t_end": t_end, "window": bd.quasi_steady["window"],
-           "BD": {k: bd.quasi_steady[k] for k in KEYS},
-           "BD_transient": {k: np.asarray(bd.series[k]).tolist() for k in ("t",) + KEYS},
-           "OB": continuum(De, log=False), "OB_log": continuum(De, log=True)}
+    row.update({"OB": continuum(De, log=False), "OB_log": continuum(De, log=True)})
     rows.append(row)
-    print(json.dumps({k: v for k, v in row.items() if "transient" not in k}, default=str)[:600], flush=True)
+    brief = {k: ({kk: vv for kk, vv in v.items() if kk != "transient"} if isinstance(v, dict) else v)
+             for k, v in row.items() if "transient" not in k}
+    print(json.dumps(brief, default=str), flush=True)
+    if args.out is not None:  # after every De: a long sweep loses nothing if stopped
+        args.out.mkdir(parents=True, exist_ok=True)
+        (args.out / "bd_vs_oldroyd.json").write_text(json.dumps({"args": vars(args), "rows": rows}, default=str))
 
 # Analysis
 print(f"\n{'De':>4} {'U/U0 BD':>17} {'stress':>8} {'log':>8} {'N/N0 BD':>19} {'stress':>8} {'log':>8}")
 for r in rows:
-    if "BD_blowup" in r:
-        print(f"{r['De']:>4} BD stopped: {r['BD_blowup']}")
-        continue
     cells = [f"{r['De']:>4}"]
     for k in KEYS:
-        b = r["BD"][k]
-        cells.append(f"{b['mean']:>8.4f} ± {b['se']:.4f}")
+        if "BD_blowup" in r:
+            cells.append(f"{'BD stopped':>17}")
+        else:
+            b = r["BD"][k]
+            cells.append(f"{b['mean']:>8.4f} ± {b['se']:.4f}")
         for form in ("OB", "OB_log"):
             o = r[form]
             cells.append(f"{o[k]:>8.4f}" if k in o else f"{'t=' + format(o['t'], '.3g'):>8}")
     print(" ".join(cells))
 print("(stress: t=… is where that form lost positive definiteness)")
+for r in rows:
+    if "BD_blowup" in r:
+        print(f"De {r['De']}: {r['BD_blowup']}")
 
 if args.out is not None:
-    args.out.mkdir(parents=True, exist_ok=True)
-    (args.out / "bd_vs_oldroyd.json").write_text(json.dumps({"args": vars(args), "rows": rows}, default=str))
     import matplotlib
 
     matplotlib.use("Agg")
@@ -128,11 +136,10 @@ if args.out is not None:
 
     fig, axes = plt.subplots(1, 2, figsize=(11, 4))
     for r, c in zip(rows, plt.cm.viridis(np.linspace(0, 0.9, len(rows)))):
-        if "BD_blowup" in r:
-            continue
         for ax, k in zip(axes, KEYS):
-            bt = r["BD_transient"]
-            ax.plot(bt["t"], bt[k], color=c, lw=0.6, alpha=0.6)
+            if "BD_transient" in r:
+                bt = r["BD_transient"]
+                ax.plot(bt["t"], bt[k], color=c, lw=0.6, alpha=0.6)
             if "transient" in r["OB_log"]:
                 ot = r["OB_log"]["transient"]
                 ax.plot(ot["t"], ot[k], color=c, lw=2, label=f"De = {r['De']:g}")
@@ -147,12 +154,10 @@ if args.out is not None:
 # Checks
 tol = 0.1 * args.gamma
 for r in rows:
-    if "BD_blowup" in r:
-        continue
     for k in KEYS:
-        if r["De"] <= 1.0:
+        if r["De"] <= 1.0 and "BD_blowup" not in r:
             d = abs(r["BD"][k]["mean"] - r["OB_log"][k])
             assert d < 3 * r["BD"][k]["se"] + tol, (r["De"], k, d, r["BD"][k], r["OB_log"][k])
-        if k in r["OB"]:
+        if k in r["OB"] and k in r["OB_log"]:
             assert abs(r["OB"][k] - r["OB_log"][k]) < tol, (r["De"], k, r["OB"][k], r["OB_log"][k])
 print("checks passed")
