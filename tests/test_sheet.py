@@ -76,8 +76,8 @@ def test_sheet_scene_runs_and_reports_the_references():
 @pytest.mark.slow
 def test_oldroyd_sheet_against_lauga():
     # De = 1, γ = 1 (the reference study's γ), b k = 0.1, from rest to t = 8 (8 λ), window t 4–8.
-    # Lauga's law is O(ε²): (1 + De²/(1+γ))/(1 + De²) = 0.75; measured U/U_N = 0.7530 (dt 0.05),
-    # so the ε² corrections at ε = 0.1 are ~0.4 %; tolerance 1 % (ε² = 1 % relative).
+    # Lauga's law is O(ε²): (1 + De²/(1+γ))/(1 + De²) = 0.75; measured U/U_N = 0.7512 (dt 0.05),
+    # so the ε² corrections at ε = 0.1 are ~0.2 %; tolerance 1 % (ε² = 1 % relative).
     from fem_flag import run
     from fem_flag.scene import scene_from_dict
 
