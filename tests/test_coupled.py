@@ -440,3 +440,17 @@ def test_translating_spheroid_scene_runs_through_the_runner(tmp_path):
                              "time": {"dt": 0.05, "t_end": 0.5}})
     o = run(scene, cache_dir=tmp_path).observables
     assert o["D0"] > 0 and abs(o["D_over_D0"] - 1.0) < 1e-12 and "N_over_N0" not in o
+
+
+def test_runaway_observables_stop_the_run():
+    # FENE connectors stay below Q_m while their spread forces explode (U/U0 = 1.5e9 was measured
+    # with b = 1e4 at De = 1.5): the coupled run stops when an observable passes 10× its Newtonian
+    # value, with the observable named; values within the factor, or without a reference, pass.
+    from fem_flag.polymer.coupled import runaway
+
+    newt = {"U0": 0.18, "N0": 11.8}
+    assert runaway({"U": 0.17, "torque": 12.4}, newt) is None
+    assert runaway({"U": -1.7, "torque": 12.4}, newt) is None
+    msg = runaway({"U": 2.7e8, "torque": 12.4}, newt)
+    assert msg is not None and msg.startswith("runaway U")
+    assert runaway({"drag": 1e9}, newt) is None  # no drag reference in a helix run

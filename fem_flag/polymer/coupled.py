@@ -161,6 +161,20 @@ BLOCK = 65_536
 #: Reasons for the codes of :func:`fem_flag.kernels.coupled.bad_state`.
 BLOW_UP_REASONS = {1: "non-finite bead state", 2: "connector longer than the period", 3: "FENE overflow |Q| >= Q_m"}
 
+#: An observable this many times its Newtonian value is a runaway, not a dilute polymer solution
+#: (γ = η_p/η_s changes U, N, D by O(γ)); FENE connectors stay below Q_m while their forces explode,
+#: which the bead-state checks cannot see (measured: U/U0 = 1.5e9 with b = 1e4 at De = 1.5).
+RUNAWAY_FACTOR = 10.0
+_REFERENCE = {"U": "U0", "torque": "N0", "drag": "D0", "wall_shear": "wall_shear"}
+
+
+def runaway(obs: dict, newtonian: dict, factor: float = RUNAWAY_FACTOR) -> str | None:
+    """The first observable beyond ``factor`` × its Newtonian reference, as a reason, or None."""
+    for k, ref in _REFERENCE.items():
+        if k in obs and ref in newtonian and abs(obs[k]) > factor * abs(newtonian[ref]) > 0:
+            return f"runaway {k} = {obs[k]:.3g}, {abs(obs[k] / newtonian[ref]):.3g}× its Newtonian value"
+    return None
+
 # ------------------------------------------------------------------------------------------------
 # Parameters
 # ------------------------------------------------------------------------------------------------
@@ -930,6 +944,9 @@ class CoupledEngine:
         for k, v in obs.items():
             if not math.isfinite(v):
                 raise PolymerBlowUp(state.step - 1, f"non-finite observable {k}")
+        reason = runaway(obs, self.setup.newtonian)
+        if reason is not None:
+            raise PolymerBlowUp(state.step - 1, reason)
         return obs
 
     def _velocities_block(self, u, loc, m):
