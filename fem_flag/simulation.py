@@ -269,6 +269,25 @@ def _write_breakdown(out, scene: Scene, e, newtonian: dict, series: dict) -> Non
                 "newtonian": newtonian, "series": series}, Path(out) / "breakdown.json")
 
 
+def _march(sol, scene: Scene, out, newtonian: dict, series: dict, record, desc: str, timings: dict) -> None:
+    """Step an OldroydBSolver to ``scene.time.t_end`` with a progress bar, ``record(sol)`` after every
+    step; a breakdown writes ``breakdown.json`` and stops the run (:class:`PolymerBlowUp`)."""
+    from tqdm import tqdm
+
+    from .errors import PolymerBlowUp
+    from .polymer.oldroyd import ViscoelasticBreakdown
+
+    ts = scene.time
+    t0 = time.perf_counter()
+    try:
+        with tqdm(total=int(round(ts.t_end / ts.dt)), desc=desc, unit="step", mininterval=1.0) as bar:
+            sol.run(ts.t_end, ts.dt, monitor_every=1, callback=lambda s: (record(s), bar.update(1)))
+    except ViscoelasticBreakdown as e:
+        _write_breakdown(out, scene, e, newtonian, series)
+        raise PolymerBlowUp(sol.steps, f"Oldroyd-B: {e}") from None
+    timings["time_loop"] = time.perf_counter() - t0
+
+
 def _run_oldroyd(scene: Scene, bm, out: Path | None, timings: dict):
     """Oldroyd-B continuum (fem_flag.polymer.oldroyd, DEVSS-G/SUPG; BDF2, or first-order
     log-conformation with ``polymer.log_conformation``) on a helix scene (torque,
@@ -319,17 +338,7 @@ def _run_oldroyd(scene: Scene, bm, out: Path | None, timings: dict):
         if helix:
             series["U"].append(float(-(a_lat @ sol.u[0])))
 
-    t0 = time.perf_counter()
-    n_steps = int(round(ts.t_end / ts.dt))
-    try:
-        from tqdm import tqdm
-
-        with tqdm(total=n_steps, desc="Oldroyd-B", unit="step", mininterval=1.0) as bar:
-            ob.run(ts.t_end, ts.dt, monitor_every=1, callback=lambda sol: (record(sol), bar.update(1)))
-    except ViscoelasticBreakdown as e:
-        _write_breakdown(out, scene, e, newt, series)
-        raise PolymerBlowUp(ob.steps, f"Oldroyd-B: {e}") from None
-    timings["time_loop"] = time.perf_counter() - t0
+    _march(ob, scene, out, newt, series, record, "Oldroyd-B", timings)
     out = {k: np.asarray(v, dtype=float) for k, v in series.items()}
     out["N_over_N0"] = out["torque"] / newt["N0"]
     if helix:
@@ -423,17 +432,7 @@ def _run_sheet(scene: Scene, out: Path | None, timings: dict):
             series["U"].append(float(s.free_velocity))
             series["min_eigenvalue"].append(s.monitor.min_eig[-1])
 
-        t0 = time.perf_counter()
-        n_steps = int(round(ts.t_end / ts.dt))
-        try:
-            from tqdm import tqdm
-
-            with tqdm(total=n_steps, desc="Oldroyd-B sheet", unit="step", mininterval=1.0) as bar:
-                sol.run(ts.t_end, ts.dt, monitor_every=1, callback=lambda s: (record(s), bar.update(1)))
-        except ViscoelasticBreakdown as e:
-            _write_breakdown(out, scene, e, obs, series)
-            raise PolymerBlowUp(sol.steps, f"Oldroyd-B: {e}") from None
-        timings["time_loop"] = time.perf_counter() - t0
+        _march(sol, scene, out, obs, series, record, "Oldroyd-B sheet", timings)
         series = {k: np.asarray(v, dtype=float) for k, v in series.items()}
         series["U_over_U_N"] = series["U"] / UN
         qs = quasi_steady({k: v for k, v in series.items() if k != "min_eigenvalue"})
