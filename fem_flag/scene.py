@@ -152,13 +152,6 @@ class SheetGeometry(_Strict):
     def period(self) -> float:
         return 2 * math.pi
 
-    @model_validator(mode="after")
-    def _check(self):
-        if 2 * (self.amplitude + self.thickness) >= self.half_height:
-            raise ValueError(f"geometry.half_height = {self.half_height} must exceed 2(amplitude + thickness) = "
-                             f"{2 * (self.amplitude + self.thickness):.4g}")
-        return self
-
 
 class MeshSpec(_Strict):
     h_body: Positive = 0.05
@@ -278,17 +271,7 @@ class Scene(_Strict):
                                  "2-D solve; only flow.penalty applies")
             if self.polymer.model == "oldroyd-b" and self.time is None:
                 raise ValueError("time: polymer.model = 'oldroyd-b' needs [time] dt and t_end")
-            from .geometry import sheet as _sheet
-
-            m = self.mesh
-            try:
-                _sheet.validate(self.geometry.amplitude, self.geometry.thickness, self.geometry.half_height,
-                                m.h_body, m.h_far, m.growth)
-            except ValueError as err:
-                name, _, rest = str(err).partition(": ")
-                section = "mesh" if name in ("h_body", "h_far", "growth") else "geometry"
-                raise ValueError(f"{section}.{name}: {rest}") from None
-            return self
+            return self._builder_rules()
         if self.polymer.model in ("hookean", "fene") and self.geometry.kind == "spheroid":
             g = self.geometry
             if g.outer != "box":
@@ -330,13 +313,19 @@ class Scene(_Strict):
                     f"polymer.region_radius = {self.polymer.region_radius} must be in (R_h + r_f, lateral_size/2] "
                     f"= ({R:.4g}, {half:.4g}]"
                 )
-        # the mesh builder's own rules (tube clears its next turn, h_body
-        # resolves the cross-section, ...), checked here so they fail before meshing
-        from .geometry import helix as _helix, spheroid as _spheroid
+        return self._builder_rules()
+
+    def _builder_rules(self) -> "Scene":
+        """The mesh builder's own rules (tube clears its next turn, h_body resolves the
+        cross-section, the sheet fits between its walls, ...), checked here so they fail before
+        meshing; a builder's 'name: message' becomes 'mesh.name' or 'geometry.name'."""
+        from .geometry import helix as _helix, sheet as _sheet, spheroid as _spheroid
 
         g, m = self.geometry, self.mesh
         try:
-            if g.kind == "helix":
+            if g.kind == "sheet":
+                _sheet.validate(g.amplitude, g.thickness, g.half_height, m.h_body, m.h_far, m.growth)
+            elif g.kind == "helix":
                 _helix._validate(g.pitch_angle, g.filament_radius, g.lateral_size, m.h_body, m.h_far, m.growth)
             else:
                 _spheroid._validate(
