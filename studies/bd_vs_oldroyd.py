@@ -18,12 +18,13 @@ polymer beyond r = 2.4 carries ~10 % of the polymer torque, by a two-layer Couet
 Output (``--out``): ``bd_vs_oldroyd.json`` (table and full transients U/U0(t), N/N0(t) of the three,
 the analogue of the paper's Fig. 4c) and ``transients.png``.
 
-Checks (what the runs below established): N/N0 of BD and the log-conformation continuum agree
-within 3 standard errors of BD plus 0.1·γ for De ≤ 1, and U/U0 for De ≤ 0.5 (the continuum is
-deterministic; 0.1·γ allows for the polymer-free corners, ~3 % of the polymer torque, the dumbbells'
-finite size Gd and the depletion at the wall); where the stress form holds, the two continuum forms
-agree within 0.1·γ (their discretisations differ at O(h²) and the log form's splitting at O(dt)).
-Where they part is reported, not asserted.
+Checks: for De ≤ 1, BD agrees with the continuum within 3 standard errors of BD plus 0.1·γ in U/U0
+and N/N0 (the continuum is deterministic; 0.1·γ allows for the polymer-free corners, ~3 % of the
+polymer torque, the dumbbells' finite size Gd and the depletion at the wall).  The continuum
+reference is the stress form where it holds (on coarse meshes it is the more accurate form:
+``oldroyd_cylinder.py --log``), else the log form; where both hold they agree within 0.1·γ (their
+discretisations differ at O(h²), the log form's splitting at O(dt)).  Above De = 1 where they part
+is reported, not asserted.
 
 Measured (``--de 0.5 1 1.5 2 --t-end 12``, Hookean, 2·10⁴ dumbbells; BD ± standard error):
 
@@ -33,8 +34,9 @@ Measured (``--de 0.5 1 1.5 2 --t-end 12``, Hookean, 2·10⁴ dumbbells; BD ± st
     1.5  BD stopped at step 599 of 600: 67 connectors longer than the period
     2    0.9316 ± 0.0260  t=1.26   0.9987   1.0169 ± 0.0109  t=1.26   1.0290
 
-At De = 1 the torques agree and BD's speed is 0.8 % below the continuum's, whose two forms differ
-by 0.5 % themselves on this mesh.  From De = 1.5 on, Hookean dumbbells part from Oldroyd-B in the
+At De = 1 the torques agree and BD's speed is 0.8 % below the stress form's (inside the check's
+3σ + 0.1γ, barely) and 1.3 % below the log form's, the two continuum forms differing by 0.5 % on
+this mesh.  From De = 1.5 on, Hookean dumbbells part from Oldroyd-B in the
 strongest way: a few of them stretch without bound (Hookean springs do when the local extension
 rate exceeds 1/2λ along their path; the continuum's mean conformation stays finite here), and at
 De = 2 U and N follow the continuum until t ≈ 10, then collapse (``transients.png``).
@@ -169,9 +171,10 @@ if args.out is not None:
 tol = 0.1 * args.gamma
 for r in rows:
     for k in KEYS:
-        if r["De"] <= (1.0 if k == "N_over_N0" else 0.5) and "BD_blowup" not in r:
-            d = abs(r["BD"][k]["mean"] - r["OB_log"][k])
-            assert d < 3 * r["BD"][k]["se"] + tol, (r["De"], k, d, r["BD"][k], r["OB_log"][k])
+        if r["De"] <= 1.0 and "BD_blowup" not in r:
+            ref = r["OB"] if k in r["OB"] else r["OB_log"]
+            d = abs(r["BD"][k]["mean"] - ref[k])
+            assert d < 3 * r["BD"][k]["se"] + tol, (r["De"], k, d, r["BD"][k], ref[k])
         if k in r["OB"] and k in r["OB_log"]:
             assert abs(r["OB"][k] - r["OB_log"][k]) < tol, (r["De"], k, r["OB"][k], r["OB_log"][k])
 print("checks passed")
