@@ -301,12 +301,11 @@ def _run_oldroyd(scene: Scene, bm, out: Path | None, timings: dict):
     the run with a named reason (:class:`~fem_flag.errors.PolymerBlowUp`), after writing the series
     up to that step to ``out/breakdown.json`` (with the reason and provenance).
     """
-    from .errors import PolymerBlowUp
     from .fem.observables import boundary_weights
     from .polymer.coupled import quasi_steady
-    from .polymer.oldroyd import OldroydBSolver, ViscoelasticBreakdown
+    from .polymer.oldroyd import OldroydBSolver
 
-    g, ps, ts = scene.geometry, scene.polymer, scene.time
+    g, ps = scene.geometry, scene.polymer
     helix = isinstance(g, HelixGeometry)
     t0 = time.perf_counter()
     problem = operator(scene, bm)
@@ -339,18 +338,18 @@ def _run_oldroyd(scene: Scene, bm, out: Path | None, timings: dict):
             series["U"].append(float(-(a_lat @ sol.u[0])))
 
     _march(ob, scene, out, newt, series, record, "Oldroyd-B", timings)
-    out = {k: np.asarray(v, dtype=float) for k, v in series.items()}
-    out["N_over_N0"] = out["torque"] / newt["N0"]
+    series = {k: np.asarray(v, dtype=float) for k, v in series.items()}
+    series["N_over_N0"] = series["torque"] / newt["N0"]
     if helix:
-        out["U_over_U0"] = out["U"] / newt["U0"]
-    qs = quasi_steady({k: v for k, v in out.items() if k != "min_eigenvalue"})
+        series["U_over_U0"] = series["U"] / newt["U0"]
+    qs = quasi_steady({k: v for k, v in series.items() if k != "min_eigenvalue"})
     obs = dict(newt)
     for k in ("U", "torque", "U_over_U0", "N_over_N0"):
         if k in qs:
             obs[k] = qs[k]["mean"]
             obs[k + "_se"] = qs[k]["se"]  # time fluctuation of a deterministic run: ~0 once steady
     obs["averaging_window"] = qs["window"]
-    obs["min_conformation_eigenvalue"] = float(out["min_eigenvalue"].min())
+    obs["min_conformation_eigenvalue"] = float(series["min_eigenvalue"].min())
     nv = bm.mesh.p.shape[1]
     tau = ob.tau[:, :, :nv] / (ps.gamma if ps.gamma > 0 else 1.0)  # P1 stress: vertex dofs; by η_p ω
     fields = {"u": ob.u, "p": ob.p,
@@ -360,7 +359,7 @@ def _run_oldroyd(scene: Scene, bm, out: Path | None, timings: dict):
                "quasi_steady": qs,
                "solver": {"steps": ob.steps, "stress_factorizations": ob.stress_factorizations,
                           "gmres_iterations": ob.gmres_iterations, "timings": dict(ob.timings)}}
-    return problem, solver, obs, fields, out, polymer, None
+    return problem, solver, obs, fields, series, polymer, None
 
 
 @dataclass
@@ -398,10 +397,8 @@ def _run_sheet(scene: Scene, out: Path | None, timings: dict):
     ``polymer.model = 'oldroyd-b'`` the time-marched speed U(t) from rest, U/U_N against
     Lauga's small-amplitude law."""
     from .analytic.sheet import lauga_ratio, taylor_speed
-    from .errors import PolymerBlowUp
     from .geometry.sheet import sheet_mesh
     from .polymer.coupled import quasi_steady
-    from .polymer.oldroyd import ViscoelasticBreakdown
 
     g, m, ps = scene.geometry, scene.mesh, scene.polymer
     t0 = time.perf_counter()
@@ -421,7 +418,6 @@ def _run_sheet(scene: Scene, out: Path | None, timings: dict):
     series = polymer = None
     sol = newt
     if ps.model == "oldroyd-b":
-        ts = scene.time
         t0 = time.perf_counter()
         sol = sheet_solver(scene, sm.mesh, eta_p=ps.gamma, lam=ps.De, log_conformation=ps.log_conformation)
         timings["oldroyd_setup"] = time.perf_counter() - t0

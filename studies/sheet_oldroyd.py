@@ -28,7 +28,6 @@ from pathlib import Path
 import numpy as np
 
 from fem_flag import run
-from fem_flag.analytic.sheet import lauga_ratio
 from fem_flag.errors import PolymerBlowUp
 from fem_flag.scene import load_scene
 

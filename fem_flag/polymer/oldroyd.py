@@ -900,8 +900,7 @@ class OldroydBSolver:
         if not np.all(np.isfinite(self.u_r)):
             self.tau_r, self.u_r, self.p_r, self.G_r, self._x = state
             raise ViscoelasticBreakdown("non-finite", self.time + dt, detail="momentum solve")
-        self.G_r = self._project_gradient(self.u_r)
-        self._tau_prev, self._u_prev, self._G_prev = state[0], state[1], state[3]
+        self.G_r = self._project_gradient(self.u_r)  # (no BDF2 history: the log form is first order)
         self.tau_r, self.psi_r = tau_new, psi_new
         self.time += dt
         self.steps += 1

@@ -20,6 +20,19 @@ def _headless() -> None:
         os.environ.setdefault("VTK_DEFAULT_OPENGL_WINDOW", "vtkEGLRenderWindow")
 
 
+def _save_view(plotter, path: Path, window: float | None = None) -> Path:
+    """Parallel projection fitted to the scene (half-height ``window`` if given), screenshot to ``path``."""
+    plotter.enable_parallel_projection()
+    plotter.reset_camera()
+    if window is not None:
+        plotter.camera.parallel_scale = window
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    plotter.screenshot(str(path))
+    plotter.close()
+    return path
+
+
 def plane_contour_png(
     points: np.ndarray,
     tets: np.ndarray,
@@ -63,15 +76,7 @@ def plane_contour_png(
         plotter.add_text(title, font_size=10)
     n = np.asarray(normal, float)
     plotter.camera_position = [tuple(np.asarray(origin) + 30 * n), tuple(origin), (0, 0, 1) if abs(n[2]) < 0.9 else (0, 1, 0)]
-    plotter.enable_parallel_projection()
-    plotter.reset_camera()
-    if window is not None:
-        plotter.camera.parallel_scale = window
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    plotter.screenshot(str(path))
-    plotter.close()
-    return path
+    return _save_view(plotter, path, window)
 
 
 def cross_section_png(result, path: Path, scalar: str = "velocity magnitude", label: str | None = None) -> Path:
@@ -123,15 +128,7 @@ def triangle_png(result, path: Path, scalar: str = "velocity magnitude", label: 
                                                   non_manifold_edges=False), color="black", line_width=2)
     plotter.add_text(f"{result.scene.name}: {label or scalar} (frame of the wave)", font_size=10)
     plotter.view_xy()
-    plotter.enable_parallel_projection()
-    plotter.reset_camera()
-    if window is not None:
-        plotter.camera.parallel_scale = window
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    plotter.screenshot(str(path))
-    plotter.close()
-    return path
+    return _save_view(plotter, path, window)
 
 
 def binned_png(edges: np.ndarray, values: np.ndarray, path: Path, title: str = "", label: str = "",
@@ -158,10 +155,4 @@ def binned_png(edges: np.ndarray, values: np.ndarray, path: Path, title: str = "
     if title:
         plotter.add_text(title, font_size=9)
     plotter.view_xy()
-    plotter.enable_parallel_projection()
-    plotter.reset_camera()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    plotter.screenshot(str(path))
-    plotter.close()
-    return path
+    return _save_view(plotter, path)
