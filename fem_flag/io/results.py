@@ -97,9 +97,8 @@ def write_vtu(result, path: Path) -> Path:
     body = np.zeros(m.t.shape[1], dtype=np.int8)
     body[m.subdomains["body"]] = 1
     cell = "tetra" if m.dim() == 3 else "triangle"
-    mesh = meshio.Mesh(
-        m.p.T, [(cell, m.t.T)], point_data=vertex_fields(result), cell_data={"body": [body]}
-    )
+    points = m.p.T if m.dim() == 3 else np.column_stack([m.p.T, np.zeros(m.p.shape[1])])  # VTU points are 3-D
+    mesh = meshio.Mesh(points, [(cell, m.t.T)], point_data=vertex_fields(result), cell_data={"body": [body]})
     path.parent.mkdir(parents=True, exist_ok=True)
     mesh.write(path)
     return path
