@@ -32,7 +32,9 @@ def main():
 
     from skfem import Basis, ElementTetP2
 
-    from fem_flag.polymer.coupled import CoupledEngine, PolymerParams, prepare_helix
+    from fem_flag.polymer.coupled import prepare_helix
+    from fem_flag.polymer.engine import CoupledEngine
+    from fem_flag.polymer.params import PolymerParams
     from fem_flag.scene import load_scene
 
     t0 = time.perf_counter()

@@ -37,7 +37,7 @@ def report(name, s, steps, wall):
 
 
 def case_2d(steps):
-    from fem_flag.geometry.channel import cylinder_channel_mesh
+    from fem_flag.mesh.channel import cylinder_channel_mesh
 
     mesh = cylinder_channel_mesh(h_cyl=0.05, h_far=0.4, growth=0.3, upstream=15, downstream=25).mesh
     s = OldroydBSolver(mesh, eta_s=0.59, eta_p=0.41, lam=0.6,

@@ -319,7 +319,7 @@ class Scene(_Strict):
         """The mesh builder's own rules (tube clears its next turn, h_body resolves the
         cross-section, the sheet fits between its walls, ...), checked here so they fail before
         meshing; a builder's 'name: message' becomes 'mesh.name' or 'geometry.name'."""
-        from .geometry import helix as _helix, sheet as _sheet, spheroid as _spheroid
+        from .mesh import helix as _helix, sheet as _sheet, spheroid as _spheroid
 
         g, m = self.geometry, self.mesh
         try:

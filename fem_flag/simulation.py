@@ -81,7 +81,7 @@ class RunResult:
 
 def build_mesh(scene: Scene, cache_dir: Path | None = None):
     """Mesh the scene's geometry (cached); returns a ``geometry.BodyMesh``."""
-    from .geometry import helix_mesh, spheroid_mesh
+    from .mesh import helix_mesh, spheroid_mesh
 
     g, m = scene.geometry, scene.mesh
     if isinstance(g, HelixGeometry):
@@ -175,7 +175,8 @@ def _run_dumbbells(scene: Scene, bm, out: Path | None, timings: dict):
     and standard errors (autocorrelation-time based) of U, N, U/U0, N/N0 over the second half of
     the run (the window is recorded; ``unreliable_errors`` lists those with < 30 effective samples).
     """
-    from .polymer.coupled import PolymerParams, prepare_helix, prepare_spheroid, run_coupled
+    from .polymer.coupled import prepare_helix, prepare_spheroid, run_coupled
+    from .polymer.params import PolymerParams
     from .scene import TimeSpec
 
     ps, ts = scene.polymer, scene.time or TimeSpec()
@@ -302,7 +303,7 @@ def _run_oldroyd(scene: Scene, bm, out: Path | None, timings: dict):
     up to that step to ``out/breakdown.json`` (with the reason and provenance).
     """
     from .fem.observables import boundary_weights
-    from .polymer.coupled import quasi_steady
+    from .stats import quasi_steady
     from .polymer.oldroyd import OldroydBSolver
 
     g, ps = scene.geometry, scene.polymer
@@ -372,7 +373,7 @@ class SheetBodyMesh:
 
 
 def sheet_solver(scene: Scene, mesh, *, eta_p: float = 0.0, lam: float = 0.0, log_conformation: bool = False):
-    """The force-free swimming sheet on ``mesh`` (:func:`fem_flag.geometry.sheet.sheet_mesh`).
+    """The force-free swimming sheet on ``mesh`` (:func:`fem_flag.mesh.sheet.sheet_mesh`).
 
     Frame of the wave (wave speed c = ω/k = 1): the sheet's material points move with
     (−1, −b cos x) (transverse kinematics: each point only moves vertically in the
@@ -397,8 +398,8 @@ def _run_sheet(scene: Scene, out: Path | None, timings: dict):
     ``polymer.model = 'oldroyd-b'`` the time-marched speed U(t) from rest, U/U_N against
     Lauga's small-amplitude law."""
     from .analytic.sheet import lauga_ratio, taylor_speed
-    from .geometry.sheet import sheet_mesh
-    from .polymer.coupled import quasi_steady
+    from .mesh.sheet import sheet_mesh
+    from .stats import quasi_steady
 
     g, m, ps = scene.geometry, scene.mesh, scene.polymer
     t0 = time.perf_counter()

@@ -50,7 +50,8 @@ import numpy as np
 
 from fem_flag import run
 from fem_flag.errors import PolymerBlowUp
-from fem_flag.polymer.coupled import PolymerParams, prepare_helix, run_coupled
+from fem_flag.polymer.coupled import prepare_helix, run_coupled
+from fem_flag.polymer.params import PolymerParams
 from fem_flag.scene import scene_from_dict
 
 # Parameters

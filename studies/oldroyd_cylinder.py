@@ -26,7 +26,7 @@ import time
 
 import numpy as np
 
-from fem_flag.geometry.channel import cylinder_channel_mesh
+from fem_flag.mesh.channel import cylinder_channel_mesh
 from fem_flag.polymer.oldroyd import OldroydBSolver, ViscoelasticBreakdown
 
 PUBLISHED = {0.0: 132.358, 0.1: 130.363, 0.3: 123.193, 0.6: 117.775}

@@ -10,7 +10,7 @@ the steady state.  Runs in about a minute.
 # %% Parameters
 import numpy as np
 
-from fem_flag.geometry.channel import cylinder_channel_mesh
+from fem_flag.mesh.channel import cylinder_channel_mesh
 from fem_flag.polymer.oldroyd import OldroydBSolver, ViscoelasticBreakdown
 
 eta_s, eta_p, Wi = 0.59, 0.41, 0.3  # R = U = 1, so λ = Wi

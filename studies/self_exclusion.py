@@ -20,7 +20,8 @@ import argparse
 import json
 import math
 
-from fem_flag.polymer.coupled import PolymerParams, prepare_spheroid, run_coupled
+from fem_flag.polymer.coupled import prepare_spheroid, run_coupled
+from fem_flag.polymer.params import PolymerParams
 from fem_flag.scene import scene_from_dict
 
 # Parameters

@@ -17,7 +17,8 @@ import json
 
 import numpy as np
 
-from fem_flag.polymer.coupled import PolymerParams, prepare_helix, run_coupled
+from fem_flag.polymer.coupled import prepare_helix, run_coupled
+from fem_flag.polymer.params import PolymerParams
 from fem_flag.scene import scene_from_dict
 
 # Parameters

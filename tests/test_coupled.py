@@ -11,14 +11,10 @@ import numpy as np
 import pytest
 
 from fem_flag.io.checkpoint import read_checkpoint
-from fem_flag.polymer.coupled import (
-    CoupledEngine,
-    PolymerBlowUp,
-    PolymerParams,
-    couette_setup,
-    prepare_helix,
-    run_coupled,
-)
+from fem_flag.errors import PolymerBlowUp
+from fem_flag.polymer.coupled import couette_setup, prepare_helix, run_coupled
+from fem_flag.polymer.engine import CoupledEngine
+from fem_flag.polymer.params import PolymerParams
 from fem_flag.polymer.stress import helical_bins, kramers_kirkwood
 from fem_flag.scene import scene_from_dict
 
@@ -146,7 +142,7 @@ def test_blocked_step_equals_the_whole_ensemble_step(helix, monkeypatch, model):
     # The blocked step (iterations = 1) must reproduce the whole-ensemble step: same noise stream
     # (consecutive block draws = one draw), element-wise kernels; only the load's summation order
     # differs (block by block), so states agree to round-off amplified over 4 steps (1e-9).
-    import fem_flag.polymer.coupled as C
+    import fem_flag.polymer.engine as C
 
     monkeypatch.setattr(C, "BLOCK", 400)
     p = _params(model=model, b=40.0 if model == "fene" else None, control_variate=True, dumbbells=1500)
@@ -380,7 +376,7 @@ def test_error_bars_account_for_autocorrelation():
     # ratio mean(se)/std(means) lies within ±15 % of 1 (the std of 200 samples is known to ~5 %, and
     # Sokal's window truncates τ at M ≈ 5τ: a few % low).  A series of 5 τ_int is flagged
     # unreliable (fixed seed; the estimated n_eff exceeds 30 in ~5 % of such series).
-    from fem_flag.polymer.coupled import autocorrelation_time, mean_and_error
+    from fem_flag.stats import autocorrelation_time, mean_and_error
 
     rng = np.random.default_rng(3)
     a, n, reps = 0.9, 4000, 200
@@ -446,7 +442,7 @@ def test_runaway_observables_stop_the_run():
     # FENE connectors stay below Q_m while their spread forces explode (U/U0 = 1.5e9 was measured
     # with b = 1e4 at De = 1.5): the coupled run stops when an observable passes 10× its Newtonian
     # value, with the observable named; values within the factor, or without a reference, pass.
-    from fem_flag.polymer.coupled import runaway
+    from fem_flag.polymer.engine import runaway
 
     newt = {"U0": 0.18, "N0": 11.8}
     assert runaway({"U": 0.17, "torque": 12.4}, newt) is None

@@ -131,7 +131,7 @@ def test_log_conformation_arguments():
 # --------------------------------------------------------------------------- limits
 @pytest.fixture(scope="module")
 def channel():
-    from fem_flag.geometry.channel import cylinder_channel_mesh
+    from fem_flag.mesh.channel import cylinder_channel_mesh
 
     # coarse (2 k triangles): the limits compare two solutions on the same mesh
     return cylinder_channel_mesh(h_cyl=0.1, h_far=0.5, growth=0.3, upstream=15, downstream=25).mesh
@@ -281,7 +281,7 @@ def test_manufactured_solution_rates():
 # --------------------------------------------------------------------------- benchmark (slow)
 @pytest.mark.slow
 def test_cylinder_newtonian_drag_converges():
-    from fem_flag.geometry.channel import cylinder_channel_mesh
+    from fem_flag.mesh.channel import cylinder_channel_mesh
 
     K = []
     for h in (0.1, 0.05, 0.025):

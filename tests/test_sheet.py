@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from fem_flag.analytic.sheet import lauga_ratio, taylor_speed
-from fem_flag.geometry.sheet import sheet_mesh
+from fem_flag.mesh.sheet import sheet_mesh
 
 
 def test_mesh_is_conforming_periodic_and_the_body_is_the_sheet():

@@ -1,4 +1,4 @@
-"""Tests of the gmsh mesh builders in :mod:`fem_flag.geometry`.
+"""Tests of the gmsh mesh builders in :mod:`fem_flag.mesh`.
 
 Volume tolerances use the discretisation estimate for a surface
 triangulated with (near-equilateral) triangles of edge ``h`` whose vertices
@@ -21,7 +21,7 @@ import time
 import numpy as np
 import pytest
 
-from fem_flag.geometry import (
+from fem_flag.mesh import (
     BodyMesh,
     helix_mesh,
     helix_volume,
@@ -30,7 +30,7 @@ from fem_flag.geometry import (
     spheroid_volume,
     tet_volumes,
 )
-from fem_flag.geometry.common import cache_key
+from fem_flag.mesh.common import cache_key
 
 COARSE_HELIX = {"pitch_angle": 0.27, "filament_radius": 0.2, "lateral_size": 4.0, "h_body": 0.12, "h_far": 1.0}
 COARSE_SPHEROID = {"semi_axes": (1.0, 0.35), "h_body": 0.1, "h_far": 0.8}
@@ -161,7 +161,7 @@ def test_helix_cache(coarse_helix, tmp_path):
 
 
 def test_cache_env_dir(monkeypatch, tmp_path):
-    from fem_flag.geometry import default_cache_dir
+    from fem_flag.mesh import default_cache_dir
 
     monkeypatch.setenv("FEM_FLAG_MESH_DIR", str(tmp_path / "m"))
     assert default_cache_dir() == tmp_path / "m"

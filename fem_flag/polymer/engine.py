@@ -1,0 +1,642 @@
+r"""Two-way coupling of Brownian-dynamics dumbbells to the finite-element Stokes solver.
+
+Units and parameters
+--------------------
+Flow units: length 1/k, time 1/ω, η_s = 1 (DESIGN §1).  With De = λ_H ω, Gd = sqrt(3 k_BT/H)·k,
+γ = η_p/η_s and λ_H = ζ/4H:
+
+    λ_H = De,   k_BT/H = Gd²/3 ≡ s²,   H/ζ = 1/(4 λ_H) = 1/(4 De),   k_BT/ζ = (k_BT/H)(H/ζ) = Gd²/(12 De).
+
+Bead equations (paper Eq. 8), Q = r2 − r1 (minimum image in x), f(Q) = Q or Q/(1 − Q²/Q_m²):
+
+    dr1 = [v(r1) + (H/ζ) f(Q)] dt + sqrt(2k_BT/ζ) dW1,   dr2 = [v(r2) − (H/ζ) f(Q)] dt + sqrt(2k_BT/ζ) dW2.
+
+Each bead sees v at its own position (P2 evaluation, never linearised).  Internally the state is
+the mid-point rc (flow units) and Q̂ = Q/s (the spring units of :mod:`fem_flag.kernels.dumbbells`,
+time τ = t/De).  Subtracting and adding the bead equations:
+
+    dQ̂ = [V̂ − ½F̂(Q̂)] dτ + dŴ,        V̂ = De (v(r2) − v(r1))/s,
+    drc = ½(v(r1) + v(r2)) dt + sqrt(k_BT/ζ) dB,
+
+with dŴ = (dW2 − dW1)/√2·(…) and dB = (dW1 + dW2)/√2 independent standard Wiener increments
+(variance of Q: 2·(2k_BT/ζ)dt = s² dτ; of rc: ½·(2k_BT/ζ)dt = (k_BT/ζ)dt, i.e. D_tr = k_BT/2ζ).
+Per step one ``standard_normal((N, 6))`` draw: columns 0–2 drive Q̂, 3–5 the mid-point.
+
+Statistical weight (derivation)
+-------------------------------
+A simulated dumbbell stands for w real ones.  N simulated dumbbells initially uniform in a region of
+volume V give the real number density n_p = N w / V, and the polymer viscosity is
+η_p = n_p k_BT λ_H.  Demanding η_p/η_s = γ with η_s = 1:
+
+    w = γ V / (N k_BT λ_H)   ⇒   w H = γ V H / (N k_BT De) = 3 γ V / (De Gd² N).
+
+The force on the fluid at bead 1 is +w H f(Q) (the spring force on bead 1: the overdamped bead
+drags the fluid with ζ(ṙ − v) whose mean is the spring force), at bead 2 −w H f(Q); so each
+dumbbell's loads sum to zero.  For a dumbbell, F[δ(x − r1) − δ(x − r2)] ≈ ∇·(Q F δ(x − rc)), so
+the load is the divergence of the Kramers–Kirkwood stress n_p⟨Q H f(Q)⟩ (paper Eq. 11) — the
+isotropic −n_p k_BT δ part is a pressure.  In spring units the point force is
+w H s F̂(Q̂) =: c F̂.  Tested by :func:`couette_setup`: in homogeneous shear the wall shear force per
+area is 1 + γ (tests/test_coupled.py).
+
+Helix frame (DESIGN §2)
+-----------------------
+The mesh holds the helix fixed; the solver computes the held rotation u_B = x̂ × x (U = 0, ω = 1)
+with the polymer load.  With zero-gradient lateral boundaries the net x-force on the fluid is zero
+(polymer loads sum to zero per dumbbell), so the helix is force-free and U = −⟨u_x⟩_lateral.  In
+the frame moving with V_f = U − α (α = cos φ) the helix shape is fixed and the fluid velocity is
+u_rot + U x̂ − V_f x̂ = u_rot + α x̂: beads are advected with u_rot + α x̂ on the fixed mesh,
+independent of U.  The torque N (body on fluid, :mod:`fem_flag.fem.observables`) is that of the
+held rotation; U/U0 and N/N0 are against the Newtonian solve (zero load) of the same mesh.
+
+Time step (order of operations in :meth:`CoupledEngine.step`)
+--------------------------------------------------------------
+1. beads from (rc, Q̂); locate (warm start from the previous step's cells).
+2. spring forces F̂(Q̂); weighted point loads ±c F̂ spread onto the P2 load vector (exact transpose
+   of evaluation), one load per half of the ensemble; one back-solve per half with the factored
+   operator, added to the base flow (body velocity, solved once): the whole flow u, and the
+   field u_g each half is advected with (self-exclusion, below).
+3. observables at t_n from u: U = −⟨u_x⟩_lateral, torque N_x (drag D for a translating body; and
+   the control-variate solve, below).
+4. u_g evaluated at each bead of half g → V̂0, v̄0 (+ frame drift α x̂ for the helix).
+5. ξ ~ N(0,1)^{N×6} from the run's numpy Generator, drawn block by block in dumbbell order (the
+   same stream as one draw; the only random numbers of a step, except fresh inflow connectors).
+6. predictor (explicit Euler–Maruyama): Q̂* = Q̂ + (V̂0 − ½F̂(Q̂))dτ + √dτ ξ_Q,
+   rc* = rc + v̄0 dt + sqrt(k_BT/ζ dt) ξ_c.
+7. correctors (``n_corr = iterations`` for FENE, ``iterations − 1`` for Hookean): the j-th pass
+   evaluates a field at the latest iterate's beads — u_g^n for the first FENE pass, otherwise a
+   re-solve with the loads of the latest iterate (paper Table I fixed-point iteration) — and
+   applies the trapezoidal corrector from the start-of-step state with the same noise:
+   FENE Q̂' + (dτ/4)F̂(Q̂') = Q̂ + ½(V̂0 + V̂1)dτ − (dτ/4)F̂(Q̂) + √dτ ξ_Q (Öttinger's semi-implicit
+   corrector, |Q̂'| < sqrt(b) by construction: ``kernels.dumbbells.fene_corrector``); Hookean the
+   same with F̂ = Q̂ (linear, solved in closed form); rc' = rc + ½(v̄0 + v̄1)dt + noise.
+   Hookean with iterations = 1 is plain Euler–Maruyama (weak order 1); the FENE scheme has a
+   second-order deterministic part (weak order 1 in general here: the noise is additive but the
+   velocity field is re-evaluated at the predicted positions, not a strong Taylor scheme).
+8. boundaries on the beads: bounce-back from the tube (2 d n, paper IV.3), reflection at the
+   lateral faces; mid-point x wrapped into the period.  A FENE connector pushed to |Q̂|² ≥ b by a
+   bounce is shortened to (1 − 1e−9)·sqrt(b) (counted in ``diagnostics['fene_clips']``).
+9. blow-up checks (NaN, connector ≥ half period, FENE overflow, bead outside the mesh) raise
+   :class:`PolymerBlowUp`; t_{n+1} = (n+1) dt; checkpoint if due.
+
+Self-exclusion (``self_exclusion=True``, the default)
+----------------------------------------------------
+A simulated dumbbell carries the weight w of many real ones, so its point forces ±w H f(Q) are
+w times those of a real dumbbell, and on the mesh they induce a flow of order w H Q/(η_s h) at
+its own beads: a spurious extra relaxation of the simulated dumbbell by its own Stokeslet pair
+(a real dumbbell's own drag is already its bead friction ζ).  The ensemble is therefore split
+into two halves; each half is advected by the base flow (body, walls) plus twice the flow of
+the *other* half's loads — an unbiased estimate of the mean-field polymer flow that contains no
+dumbbell's own forces.  The observables use the whole flow (base + both halves).  Cost: two
+back-solves per step instead of one.  With ``self_exclusion=False`` every dumbbell sees the
+whole flow, its own forces included (measured on the rotating spheroid, see README).
+
+Control variate (``control_variate=True``)
+-----------------------------------------
+Equilibrium twins (rc_eq, Q̂_eq), started equal to the main dumbbells, with no flow: V̂ = 0 and
+no advection of their mid-points, the same scheme and the same bounce-back/reflection.  Twin i
+is driven by the main dumbbell i's increments rotated about the x axis by θ_twin − θ_main (the
+azimuths of the two mid-points at the start of the step), so its connector keeps tracking the
+main one in the local cylindrical frame while the main dumbbell is carried round the axis.  The
+twins' loads are never applied to the flow; they are spread and solved separately (one more
+back-solve per step, no body velocity) giving U_eq, N_eq, D_eq.  Reported U_cv = U − U_eq,
+N_cv = N − N_eq; the main trajectory is identical with or without twins.
+
+Why E[N_eq] = 0: a rotation depending only on the past, applied to the present increment,
+leaves it a standard normal independent of the past, so the twins are exactly a quiescent
+equilibrium ensemble whatever the flow does.  Its law has every symmetry of the body, the box
+and the seeding region — the mirror z → −z for the spheroid, the two-fold (dyad) axis ŷ through
+the helix centreline, (x, y, z) → (−x, y, −z), for the helix — and both maps reverse the
+x-rotation and x-translation, so E[N_eq] = E[U_eq] = E[D_eq] = 0, up to the mesh, which is not
+exactly symmetric.  Rejected designs (measured): twins at the main mid-points without bounce-
+back (they enter the body: a bias of −35 % of the polymer effect); twins at the main mid-points
+with bounce-back (the positions depend on Q̂ ≈ Q̂_eq through the bounces: a residual bias of
+−20 %); twins at their own mid-points with unrotated noise (unbiased, but decorrelated within
+a turn: the variance *rose*, factors 0.7 for U and 0.3 for N at De = 0.5); rotated twins that
+also co-rotate rigidly with the mean angular velocity at their radius (law-preserving, no
+consistent gain).  Measured factors of the present design: README.
+
+Random numbers: one numpy Generator per run (PCG64 seeded with ``seed``), drawn in numpy; all
+kernels are element-wise, spreading is deterministic, so results do not depend on the numba thread
+count.  Checkpoints (:mod:`fem_flag.io.checkpoint`) carry the generator state and the located-cell
+hints, so a restarted run continues bit-identically.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+
+from fem_flag.errors import PolymerBlowUp
+from fem_flag.fem.points import PointEvaluator
+from fem_flag.kernels import coupled as KC
+from fem_flag.kernels import dumbbells as KD
+from fem_flag.polymer.dumbbells import paper_initial
+from fem_flag.polymer.params import PolymerParams
+
+__all__ = ["BLOCK", "BLOW_UP_REASONS", "CoupledSetup", "CoupledState", "CoupledEngine", "runaway"]
+
+
+#: Dumbbells per block of the blocked step (work arrays ~ 1 KB per dumbbell of a block, so ~70 MB
+#: per block, independent of N).  Part of the arithmetic: results are reproducible for a given
+#: value (the load is summed block by block in a fixed order).
+BLOCK = 65_536
+
+#: Reasons for the codes of :func:`fem_flag.kernels.coupled.bad_state`.
+BLOW_UP_REASONS = {1: "non-finite bead state", 2: "connector longer than the period", 3: "FENE overflow |Q| >= Q_m"}
+
+#: An observable this many times its Newtonian value is a runaway, not a dilute polymer solution
+#: (γ = η_p/η_s changes U, N, D by O(γ)); FENE connectors stay below Q_m while their forces explode,
+#: which the bead-state checks cannot see (measured: U/U0 = 1.5e9 with b = 1e4 at De = 1.5).
+RUNAWAY_FACTOR = 10.0
+_REFERENCE = {"U": "U0", "torque": "N0", "drag": "D0", "wall_shear": "wall_shear"}
+
+
+def runaway(obs: dict, newtonian: dict, factor: float = RUNAWAY_FACTOR) -> str | None:
+    """The first observable beyond ``factor`` × its Newtonian reference, as a reason, or None."""
+    for k, ref in _REFERENCE.items():
+        if k in obs and ref in newtonian and abs(obs[k]) > factor * abs(newtonian[ref]) > 0:
+            return f"runaway {k} = {obs[k]:.3g}, {abs(obs[k] / newtonian[ref]):.3g}× its Newtonian value"
+    return None
+
+
+# ------------------------------------------------------------------------------------------------
+# What a case hands the engine
+# ------------------------------------------------------------------------------------------------
+@dataclass
+class CoupledSetup:
+    """What the engine needs from a scene: the factored operator and the geometry hooks.
+
+    ``boundary(beads) -> beads`` applies bounce-back/reflection (x wrap is done on the mid-points);
+    ``sample(n, rng) -> (n, 3)`` draws initial mid-points uniform in the seeded region of volume
+    ``volume``; ``observe(u, p, load, x) -> dict`` returns the per-step observables (floats);
+    ``drift`` (3,) is added to the bead advection velocity (frame velocity).  ``recycle(rc, Q, rng, s, spring)
+    -> indices``, if given, acts in place on the main ensemble after the boundaries of every step
+    (an outflow/inflow condition) and returns the indices of the dumbbells it replaced.
+    """
+
+    problem: object
+    solver: object
+    evaluator: PointEvaluator
+    volume: float
+    sample: Callable
+    boundary: Callable
+    observe: Callable
+    cv_observe: Callable | None = None
+    body_velocity: np.ndarray | None = None
+    wall_velocity: Callable | None = None
+    drift: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    xmin: float = 0.0
+    period: float | None = None
+    newtonian: dict = field(default_factory=dict)
+    info: dict = field(default_factory=dict)
+    recycle: Callable | None = None
+
+
+# ------------------------------------------------------------------------------------------------
+# Engine
+# ------------------------------------------------------------------------------------------------
+@dataclass
+class CoupledState:
+    rc: np.ndarray
+    Q: np.ndarray
+    cells: np.ndarray
+    Q_eq: np.ndarray | None = None
+    cells_eq: np.ndarray | None = None
+    step: int = 0
+    rc_eq: np.ndarray | None = None
+
+
+class CoupledEngine:
+    """Advance dumbbells two-way coupled to a factored Stokes operator (see the module doc)."""
+
+    def __init__(self, setup: CoupledSetup, params: PolymerParams):
+        self.setup = setup
+        self.params = params
+        self.s = params.s
+        self.b = params.b_kernel
+        self.wH = params.weight_H(setup.volume)
+        self.c = self.wH * self.s  # point force per unit F̂
+        self.dt = float(params.dt)
+        self.dtau = self.dt / params.De
+        self.sqrt_dtau = math.sqrt(self.dtau)
+        self.sc = math.sqrt(params.Gd**2 / (12.0 * params.De) * self.dt)  # sqrt(k_BT/ζ dt)
+        self.rel_scale = params.De / self.s
+        self.drift = np.ascontiguousarray(setup.drift, dtype=np.float64)
+        self.n_u = setup.problem.n_u
+        self.period = setup.period
+        self.timings = {k: 0.0 for k in ("locate", "evaluate", "spring_spread", "solve", "integrate",
+                                         "boundary", "control_variate", "observe")}
+        self.diagnostics = {"fene_clips": 0}
+        n = params.dumbbells
+        self._work = None  # whole-ensemble work arrays, allocated on first use (not by the blocked step)
+        # self-exclusion (module doc): two halves, each advected by the other's doubled flow
+        self.group_edges = [0, n // 2, n] if (params.self_exclusion and n >= 2) else [0, n]
+        self._base = None
+
+    def _buffers(self):
+        if self._work is None:
+            n = self.params.dumbbells
+            self._work = (np.empty((2 * n, 3)), np.empty((n, 3)), np.empty((2 * n, 3)))
+        return self._work
+
+    @property
+    def _beads(self):
+        return self._buffers()[0]
+
+    @property
+    def _F(self):
+        return self._buffers()[1]
+
+    @property
+    def _loads(self):
+        return self._buffers()[2]
+
+    # --- state --------------------------------------------------------------------------------
+    def initial_state(self, rng: np.random.Generator) -> CoupledState:
+        """Paper II.2: mid-points uniform in the region, Q Gaussian (Hookean, variance k_BT/H per
+        component) or |Q| = sqrt(3 k_BT/H) in a random direction (FENE); beads then bounced and
+        reflected like after any step."""
+        p = self.params
+        rc = self.setup.sample(p.dumbbells, rng)
+        Q = paper_initial(p.dumbbells, p.spring, rng)
+        beads = np.empty((2 * p.dumbbells, 3))
+        KC.beads_from(rc, Q, self.s, beads)
+        beads = self.setup.boundary(beads)
+        KC.from_beads(beads, self.s, self.setup.xmin, self.period or 0.0, rc, Q)
+        if p.model == "fene":
+            self.diagnostics["fene_clips"] += int(KC.clip_fene(Q, self.b, 1.0 - 1e-9))
+        state = CoupledState(rc=rc, Q=Q, cells=np.full(2 * p.dumbbells, -1, dtype=np.int64))
+        if p.control_variate:
+            state.rc_eq = rc.copy()
+            state.Q_eq = Q.copy()
+            state.cells_eq = np.full(2 * p.dumbbells, -1, dtype=np.int64)
+        return state
+
+    # --- pieces -------------------------------------------------------------------------------
+    def locate(self, rc, Q, hint):
+        t0 = time.perf_counter()
+        KC.beads_from(rc, Q, self.s, self._beads)
+        loc = self.setup.evaluator.locate(self._beads, cells_hint=hint)
+        self.timings["locate"] += time.perf_counter() - t0
+        return loc
+
+    def load(self, Q, loc, allow_outside=False):
+        """(3, n_u) load vector ⟨f_p, φ⟩ of the weighted spring forces at the located beads."""
+        t0 = time.perf_counter()
+        KD.spring_forces(Q, self.b, self._F)
+        KC.bead_loads(self._F, self.c, self._loads)
+        out = self.setup.evaluator.spread(self._loads, located=loc, n_dofs=self.n_u, basis_kind="P2",
+                                          allow_outside=allow_outside)
+        self.timings["spring_spread"] += time.perf_counter() - t0
+        return out
+
+    def solve(self, load, with_body=True):
+        t0 = time.perf_counter()
+        pr, st = self.setup.problem, self.setup
+        wv = st.wall_velocity if with_body else None
+        rhs = pr.rhs(body_velocity=st.body_velocity if with_body else None, load=load, wall_velocity=wv)
+        u, p = pr.expand(st.solver.solve(rhs), wall_velocity=wv)
+        self.timings["solve"] += time.perf_counter() - t0
+        return u, p
+
+    def _group_loads(self, Q, loc):
+        """Per-group loads at located beads (whole-ensemble arrays; forces of the other groups
+        masked)."""
+        e = self.group_edges
+        if len(e) == 2:
+            return [self.load(Q, loc)]
+        n = self.params.dumbbells
+        out = []
+        t0 = time.perf_counter()
+        KD.spring_forces(Q, self.b, self._F)
+        KC.bead_loads(self._F, self.c, self._loads)
+        for g in range(len(e) - 1):
+            f = np.zeros_like(self._loads)
+            for off in (0, n):
+                f[off + e[g]:off + e[g + 1]] = self._loads[off + e[g]:off + e[g + 1]]
+            out.append(self.setup.evaluator.spread(f, located=loc, n_dofs=self.n_u, basis_kind="P2"))
+        self.timings["spring_spread"] += time.perf_counter() - t0
+        return out
+
+    def _group_velocities(self, seen, loc):
+        """V̂, v̄ at all beads, each group's beads in its own field ``seen[g]``."""
+        if len(seen) == 1:
+            return self.velocities(seen[0], loc)
+        e, n = self.group_edges, self.params.dumbbells
+        V, vbar = np.empty((n, 3)), np.empty((n, 3))
+        for g, ug in enumerate(seen):
+            Vg, vg = self.velocities(ug, loc)
+            V[e[g]:e[g + 1]], vbar[e[g]:e[g + 1]] = Vg[e[g]:e[g + 1]], vg[e[g]:e[g + 1]]
+        return V, vbar
+
+    def velocities(self, u, loc):
+        """V̂ (connector units per λ_H) and v̄ (+ drift) at the located beads."""
+        t0 = time.perf_counter()
+        vel = self.setup.evaluator.evaluate(u, located=loc, basis_kind="P2")
+        n = self.params.dumbbells
+        V = np.empty((n, 3))
+        vbar = np.empty((n, 3))
+        KC.relative_and_mean(vel, self.rel_scale, self.drift, V, vbar)
+        self.timings["evaluate"] += time.perf_counter() - t0
+        return V, vbar
+
+    # --- control variate (module doc) ----------------------------------------------------------
+    def _equilibrium_observe(self, state: CoupledState) -> dict:
+        """Observables ``<key>_eq`` of the uncoupled equilibrium twins' loads alone (no body
+        velocity, no wall velocity)."""
+        t0 = time.perf_counter()
+        load = self._blocked_load(state.rc_eq, state.Q_eq, state.cells_eq, state.step, "equilibrium-twin beads")
+        self.timings["control_variate"] += time.perf_counter() - t0
+        u, p = self.solve(load, with_body=False)
+        t0 = time.perf_counter()
+        obs = (self.setup.cv_observe or self.setup.observe)(u, p, load, None)
+        self.timings["control_variate"] += time.perf_counter() - t0
+        return {k + "_eq": v for k, v in obs.items()}
+
+    def _equilibrium_advance_block(self, state: CoupledState, xi: np.ndarray, a: int, b: int,
+                                   theta_main: np.ndarray) -> None:
+        """Twins a..b: the main scheme with V̂ = 0 and no advection, driven by ξ rotated about x
+        by θ_twin − θ_main (``theta_main``: the main mid-points' azimuth at the start of the step),
+        then the same boundaries (bounce-back, reflection, x wrap)."""
+        t0 = time.perf_counter()
+        p = self.params
+        m = b - a
+        rce, Qe = state.rc_eq[a:b], state.Q_eq[a:b]
+        d = np.arctan2(rce[:, 2], rce[:, 1]) - theta_main
+        c, sn = np.cos(d), np.sin(d)
+        xr = np.empty_like(xi)
+        for j in (0, 3):  # connector and mid-point increments: x kept, (y, z) rotated
+            xr[:, j] = xi[:, j]
+            xr[:, j + 1] = c * xi[:, j + 1] - sn * xi[:, j + 2]
+            xr[:, j + 2] = sn * xi[:, j + 1] + c * xi[:, j + 2]
+        Z = np.zeros((m, 3))
+        Qn = np.empty((m, 3))
+        if p.model == "fene":
+            Qn[:] = Qe
+            KD.fene_corrector(Qn, Z, Z, self.dtau, self.b, xr, self.sqrt_dtau)
+        elif p.iterations == 1:
+            KC.hookean_predictor(Qe, Z, self.dtau, xr, self.sqrt_dtau, Qn)
+        else:
+            KC.hookean_corrector(Qe, Z, Z, self.dtau, xr, self.sqrt_dtau, Qn)
+        rcn = np.empty((m, 3))
+        KC.centre_predictor(rce, Z, self.dt, xr, self.sc, rcn)
+        beads = np.empty((2 * m, 3))
+        KC.beads_from(rcn, Qn, self.s, beads)
+        beads = self.setup.boundary(beads)
+        rcb, Qb = np.empty((m, 3)), np.empty((m, 3))
+        KC.from_beads(beads, self.s, self.setup.xmin, self.period or 0.0, rcb, Qb)
+        if p.model == "fene":
+            KC.clip_fene(Qb, self.b, 1.0 - 1e-9)
+        state.rc_eq[a:b], state.Q_eq[a:b] = rcb, Qb
+        self.timings["control_variate"] += time.perf_counter() - t0
+
+    # --- blocked step (iterations = 1) ----------------------------------------------------------
+    def _blocks(self, lo: int = 0, hi: int | None = None):
+        hi = self.params.dumbbells if hi is None else hi
+        for a in range(lo, hi, BLOCK):
+            yield a, min(hi, a + BLOCK)
+
+    def _group_blocks(self):
+        """(group, a, b) over the blocks of every group, in order."""
+        e = self.group_edges
+        for g in range(len(e) - 1):
+            for a, b in self._blocks(e[g], e[g + 1]):
+                yield g, a, b
+
+    def base_flow(self):
+        """(u, p) of the body (and wall) velocity with no polymer load, solved once."""
+        if self._base is None:
+            self._base = self.solve(np.zeros((3, self.n_u)))
+        return self._base
+
+    def group_flows(self, loads):
+        """From the per-group loads: (u, p, load) of the whole ensemble for the observables and
+        the field each group is advected with — the base flow plus G/(G − 1) × the flow of the
+        other groups' loads (G = 1: the whole flow).  One back-solve per group."""
+        ub, pb = self.base_flow()
+        if len(loads) == 1:
+            du, dp = self.solve(loads[0], with_body=False)
+            return ub + du, pb + dp, loads[0], [ub + du]
+        parts = [self.solve(L, with_body=False) for L in loads]
+        du = sum(q[0] for q in parts)
+        dp = sum(q[1] for q in parts)
+        G = len(loads)
+        seen = [ub + (G / (G - 1)) * (du - q[0]) for q in parts]
+        return ub + du, pb + dp, sum(loads), seen
+
+    def _locate_block(self, rc, Q, cells, a, b, step, what="beads"):
+        """Locate the 2(b − a) beads of dumbbells a..b (hints from ``cells``, the (2N,) bead
+        cells: bead 1 of all, then bead 2 of all); returns (beads, located)."""
+        n = self.params.dumbbells
+        beads = np.empty((2 * (b - a), 3))
+        KC.beads_from(rc[a:b], Q[a:b], self.s, beads)
+        hint = np.concatenate([cells[a:b], cells[n + a:n + b]])
+        loc = self.setup.evaluator.locate(beads, cells_hint=hint)
+        if np.any(loc.cells < 0):
+            raise PolymerBlowUp(step, f"{int(np.count_nonzero(loc.cells < 0))} {what} outside the mesh")
+        return beads, loc
+
+    def _blocked_load(self, rc, Q, cells, step, what="beads", lo: int = 0, hi: int | None = None):
+        """Σ over the blocks of dumbbells lo..hi of the spread weighted spring forces (fixed block
+        order: the sum does not depend on the thread count); ``cells`` is updated in place."""
+        t0 = time.perf_counter()
+        n = self.params.dumbbells
+        load = np.zeros((3, self.n_u))
+        for a, b in self._blocks(lo, hi):
+            _, loc = self._locate_block(rc, Q, cells, a, b, step, what)
+            cells[a:b], cells[n + a:n + b] = loc.cells[: b - a], loc.cells[b - a:]
+            F = np.empty((b - a, 3))
+            KD.spring_forces(Q[a:b], self.b, F)
+            loads = np.empty((2 * (b - a), 3))
+            KC.bead_loads(F, self.c, loads)
+            load += self.setup.evaluator.spread(loads, located=loc, n_dofs=self.n_u, basis_kind="P2")
+        self.timings["spring_spread"] += time.perf_counter() - t0
+        return load
+
+    def _step_blocked(self, state: CoupledState, rng: np.random.Generator) -> dict:
+        """One step as :meth:`step` (module doc, items 1–9) with the particle work in blocks."""
+        p = self.params
+        cells = state.cells.copy()
+        e = self.group_edges
+        loads = [self._blocked_load(state.rc, state.Q, cells, state.step, lo=e[g], hi=e[g + 1])
+                 for g in range(len(e) - 1)]
+        u, pres, load, seen = self.group_flows(loads)
+        t0 = time.perf_counter()
+        obs = self.setup.observe(u, pres, load, (state, self))
+        self.timings["observe"] += time.perf_counter() - t0
+        if p.control_variate:
+            obs.update(self._equilibrium_observe(state))
+        fene = p.model == "fene"
+        for g, a, b in self._group_blocks():
+            m = b - a
+            t0 = time.perf_counter()
+            _, loc = self._locate_block(state.rc, state.Q, cells, a, b, state.step)
+            self.timings["locate"] += time.perf_counter() - t0
+            V0, vbar0 = self._velocities_block(seen[g], loc, m)
+            xi = rng.standard_normal((m, 6))
+            t0 = time.perf_counter()
+            rc0, Q0 = state.rc[a:b], state.Q[a:b]
+            theta0 = np.arctan2(rc0[:, 2], rc0[:, 1]) if p.control_variate else None
+            Qp, rcp = np.empty((m, 3)), np.empty((m, 3))
+            if fene:
+                KD.fene_predictor(Q0, V0, self.dtau, self.b, xi, self.sqrt_dtau, Qp)
+            else:
+                KC.hookean_predictor(Q0, V0, self.dtau, xi, self.sqrt_dtau, Qp)
+            KC.centre_predictor(rc0, vbar0, self.dt, xi, self.sc, rcp)
+            self.timings["integrate"] += time.perf_counter() - t0
+            if fene:  # trapezoidal corrector with u^n at the predicted beads
+                t0 = time.perf_counter()
+                beads = np.empty((2 * m, 3))
+                KC.beads_from(rcp, Qp, self.s, beads)
+                loc1 = self.setup.evaluator.locate(beads, cells_hint=loc.cells)
+                if np.any(loc1.cells < 0):  # predicted beads may leave the box: clamp them by reflection
+                    loc1 = self.setup.evaluator.locate(self.setup.boundary(beads), cells_hint=loc.cells)
+                    if np.any(loc1.cells < 0):
+                        raise PolymerBlowUp(state.step, "predicted beads outside the mesh")
+                self.timings["locate"] += time.perf_counter() - t0
+                V1, vbar1 = self._velocities_block(seen[g], loc1, m)
+                t0 = time.perf_counter()
+                Qp = Q0.copy()
+                KD.fene_corrector(Qp, V0, V1, self.dtau, self.b, xi, self.sqrt_dtau)
+                KC.centre_corrector(rc0, vbar0, vbar1, self.dt, xi, self.sc, rcp)
+                self.timings["integrate"] += time.perf_counter() - t0
+            t0 = time.perf_counter()
+            bad = KC.bad_state(rcp, Qp, 0.0, self.b)
+            if bad.any():
+                raise PolymerBlowUp(state.step, BLOW_UP_REASONS[int(bad.max())] + f" ({int(np.count_nonzero(bad))} dumbbells)")
+            beads = np.empty((2 * m, 3))
+            KC.beads_from(rcp, Qp, self.s, beads)
+            beads = self.setup.boundary(beads)
+            rcn, Qn = np.empty((m, 3)), np.empty((m, 3))
+            KC.from_beads(beads, self.s, self.setup.xmin, self.period or 0.0, rcn, Qn)
+            if fene:
+                self.diagnostics["fene_clips"] += int(KC.clip_fene(Qn, self.b, 1.0 - 1e-9))
+            state.rc[a:b], state.Q[a:b] = rcn, Qn
+            if p.control_variate:
+                self._equilibrium_advance_block(state, xi, a, b, theta0)
+            self.timings["boundary"] += time.perf_counter() - t0
+        return self._finish_step(state, rng, obs, cells)
+
+    def _finish_step(self, state: CoupledState, rng, obs: dict, cells) -> dict:
+        """End of a step (both paths): inflow recycling, state checks (module doc, item 9), the
+        located cells kept as the next step's hints, t_{n+1}."""
+        t0 = time.perf_counter()
+        if self.setup.recycle is not None:
+            recycled = self.setup.recycle(state.rc, state.Q, rng, self.s, self.params.spring)
+            self.diagnostics["recycled"] = self.diagnostics.get("recycled", 0) + int(recycled.size)
+        hp = self.period / self.s if self.period else 0.0
+        bad = KC.bad_state(state.rc, state.Q, hp, self.b)
+        if bad.any():
+            raise PolymerBlowUp(state.step, BLOW_UP_REASONS[int(bad.max())]
+                                + f" ({int(np.count_nonzero(bad))} dumbbells)")
+        state.cells = cells
+        state.step += 1
+        self.timings["boundary"] += time.perf_counter() - t0
+        for k, v in obs.items():
+            if not math.isfinite(v):
+                raise PolymerBlowUp(state.step - 1, f"non-finite observable {k}")
+        reason = runaway(obs, self.setup.newtonian)
+        if reason is not None:
+            raise PolymerBlowUp(state.step - 1, reason)
+        return obs
+
+    def _velocities_block(self, u, loc, m):
+        t0 = time.perf_counter()
+        vel = self.setup.evaluator.evaluate(u, located=loc, basis_kind="P2")
+        V, vbar = np.empty((m, 3)), np.empty((m, 3))
+        KC.relative_and_mean(vel, self.rel_scale, self.drift, V, vbar)
+        self.timings["evaluate"] += time.perf_counter() - t0
+        return V, vbar
+
+    def step(self, state: CoupledState, rng: np.random.Generator) -> dict:
+        """Advance ``state`` in place by dt; return the observables at the start of the step.
+
+        With ``iterations = 1`` (Hookean Euler–Maruyama, FENE predictor–corrector on u^n) the
+        dumbbells go through in blocks of :data:`BLOCK` (:meth:`_step_blocked`): memory per
+        dumbbell is the state alone.  Fixed-point iterations (``iterations > 1``) re-solve with
+        the predicted loads of *all* dumbbells and use whole-ensemble work arrays.
+        """
+        if self.params.iterations == 1:
+            return self._step_blocked(state, rng)
+        return self._step_full(state, rng)
+
+    def _step_full(self, state: CoupledState, rng: np.random.Generator) -> dict:
+        """One step with whole-ensemble work arrays (any ``iterations``)."""
+        p = self.params
+        n = p.dumbbells
+        loc = self.locate(state.rc, state.Q, state.cells)
+        if np.any(loc.cells < 0):
+            raise PolymerBlowUp(state.step, f"{int(np.count_nonzero(loc.cells < 0))} beads outside the mesh")
+        u, pres, load, seen = self.group_flows(self._group_loads(state.Q, loc))
+        t0 = time.perf_counter()
+        obs = self.setup.observe(u, pres, load, (state, self))
+        self.timings["observe"] += time.perf_counter() - t0
+        if p.control_variate:
+            obs.update(self._equilibrium_observe(state))
+            theta0 = np.arctan2(state.rc[:, 2], state.rc[:, 1])
+
+        V0, vbar0 = self._group_velocities(seen, loc)
+        xi = rng.standard_normal((n, 6))
+
+        t0 = time.perf_counter()
+        Qp = np.empty_like(state.Q)
+        rcp = np.empty_like(state.rc)
+        if p.model == "fene":
+            KD.fene_predictor(state.Q, V0, self.dtau, self.b, xi, self.sqrt_dtau, Qp)
+        else:
+            KC.hookean_predictor(state.Q, V0, self.dtau, xi, self.sqrt_dtau, Qp)
+        KC.centre_predictor(state.rc, vbar0, self.dt, xi, self.sc, rcp)
+        self.timings["integrate"] += time.perf_counter() - t0
+        n_corr = p.iterations if p.model == "fene" else p.iterations - 1
+        for j in range(n_corr):
+            loc1 = self.locate(rcp, Qp, loc.cells)
+            if np.any(loc1.cells < 0):  # predicted beads may leave the box: clamp them by reflection
+                self._beads[:] = self.setup.boundary(self._beads)
+                loc1 = self.setup.evaluator.locate(self._beads, cells_hint=loc.cells)
+                if np.any(loc1.cells < 0):
+                    raise PolymerBlowUp(state.step, "predicted beads outside the mesh")
+            if p.model == "fene" and j == 0:
+                seen1 = seen
+            else:
+                seen1 = self.group_flows(self._group_loads(Qp if p.model == "hookean" else _ball(Qp, self.b), loc1))[3]
+            V1, vbar1 = self._group_velocities(seen1, loc1)
+            t0 = time.perf_counter()
+            Qn = np.empty_like(state.Q)
+            if p.model == "fene":
+                Qn[:] = state.Q
+                KD.fene_corrector(Qn, V0, V1, self.dtau, self.b, xi, self.sqrt_dtau)
+            else:
+                KC.hookean_corrector(state.Q, V0, V1, self.dtau, xi, self.sqrt_dtau, Qn)
+            KC.centre_corrector(state.rc, vbar0, vbar1, self.dt, xi, self.sc, rcp)
+            Qp = Qn
+            self.timings["integrate"] += time.perf_counter() - t0
+
+        t0 = time.perf_counter()
+        bad = KC.bad_state(rcp, Qp, 0.0, self.b)
+        if bad.any():
+            code = int(bad.max())
+            raise PolymerBlowUp(state.step, BLOW_UP_REASONS[code]
+                                + f" ({int(np.count_nonzero(bad))} dumbbells)")
+        KC.beads_from(rcp, Qp, self.s, self._beads)
+        beads = self.setup.boundary(self._beads)
+        KC.from_beads(beads, self.s, self.setup.xmin, self.period or 0.0, state.rc, state.Q)
+        if p.model == "fene":
+            self.diagnostics["fene_clips"] += int(KC.clip_fene(state.Q, self.b, 1.0 - 1e-9))
+        if p.control_variate:
+            self._equilibrium_advance_block(state, xi, 0, n, theta0)
+        self.timings["boundary"] += time.perf_counter() - t0
+        return self._finish_step(state, rng, obs, loc.cells)
+
+
+def _ball(Q, b):
+    """Predicted FENE connectors may lie outside the ball; their spring force is undefined.  For a
+    re-solve with predicted loads use the connector radially clipped to 0.999 sqrt(b)."""
+    Qc = Q.copy()
+    KC.clip_fene(Qc, b, 0.999)
+    return Qc
+
+
