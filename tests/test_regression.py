@@ -1,6 +1,7 @@
 """The numbers before and after the code was reorganised: a fresh run of every regression case
 (:mod:`regression.cases`) against ``tests/regression/baseline.json``, recorded from the code as it
-stood before the cases × models driver.
+stood before the cases × models driver, each case in a fresh process on stored meshes (the
+module doc of :mod:`regression.cases` says why).
 
 Tolerances: Newtonian observables 1e-10 relative (the same operator, factorisation and solve;
 the direct solver's round-off is ~1e-14, so 1e-10 leaves room only for a change in the summation
@@ -16,11 +17,16 @@ import json
 import math
 
 import pytest
-from regression.cases import BASELINE, CASES, record
+from regression.cases import BASELINE, CASES, record_fresh, unpack_meshes
 
 BASE = json.loads(BASELINE.read_text())
 NEWTONIAN_RTOL = 1e-10
 SEEDED_RTOL = 1e-12
+#: Field sums (a check that the fields written to VTU are the same fields): three fresh runs of the
+#: unchanged code gave the sheet's Oldroyd-B pressure sum to within 2e-10 relative (the threaded
+#: factorisation's last bits in a nearly singular pressure block), while every observable and series
+#: was bit-identical; 1e-8 is that run-to-run spread with a margin.
+FIELD_RTOL = 1e-8
 
 
 def _close(a: float, b: float, rtol: float) -> bool:
@@ -31,9 +37,14 @@ def _params(slow: bool):
     return [pytest.param(n, marks=[pytest.mark.slow] if s else []) for n, (_, _, s) in CASES.items() if s == slow]
 
 
+@pytest.fixture(scope="module")
+def meshes(tmp_path_factory):
+    return unpack_meshes(tmp_path_factory.mktemp("regression-meshes"))
+
+
 @pytest.mark.parametrize("name", _params(False) + _params(True))
-def test_regression(name, tmp_path_factory):
-    new = record(name, cache_dir=tmp_path_factory.getbasetemp() / "regression-meshes")
+def test_regression(name, meshes):
+    new = record_fresh(name, meshes)
     old = BASE[name]
     seeded = bool(old["series"])
     rtol = SEEDED_RTOL if seeded else NEWTONIAN_RTOL
@@ -47,4 +58,4 @@ def test_regression(name, tmp_path_factory):
         assert worst <= rtol, (k, worst)
     for k, v in old["fields"].items():
         assert new["fields"][k]["size"] == v["size"]
-        assert math.isclose(new["fields"][k]["abs_sum"], v["abs_sum"], rel_tol=max(rtol, 1e-10)), k
+        assert math.isclose(new["fields"][k]["abs_sum"], v["abs_sum"], rel_tol=FIELD_RTOL), k

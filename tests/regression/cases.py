@@ -7,7 +7,13 @@ baseline ``baseline.json`` beside this file was written by::
 
     python -m tests.regression.cases --write     # from the repository root
 
-and :mod:`tests.test_regression` compares a fresh run with it.  Newtonian cases must agree
+and :mod:`tests.test_regression` compares a fresh run with it.  Every case runs in a process of
+its own (:func:`record_fresh`) on the stored meshes of ``meshes/`` (:func:`unpack_meshes`): gmsh's
+parallel 3-D meshing is not reproducible run to run (two fresh builds of the coarse spheroid differ
+in the fourth digit of its torque), and PARDISO's threaded factorisation depends in its last bits
+on what the process factored before (4e-15 in the sheet's U_N), which the Oldroyd-B solver's
+GMRES tolerance and factor-reuse test turn into 3e-8 after five steps.  A fresh process on a stored
+mesh is bit-reproducible (measured: three runs of every case alike).  Newtonian cases must agree
 to 1e-10 relative (one factorisation, one solve, the same arithmetic); the seeded
 dumbbell and Oldroyd-B runs must be bit-identical unless a stated change of summation order
 makes them differ in round-off (then 1e-12, and the change is named in the test).
@@ -15,9 +21,14 @@ makes them differ in round-off (then 1e-12, and the change is named in the test)
 
 from __future__ import annotations
 
+import gzip
 import json
 import math
+import os
+import shutil
+import subprocess
 import sys
+import tempfile
 import tomllib
 from importlib import resources
 from pathlib import Path
@@ -111,14 +122,38 @@ def record(name: str, cache_dir: Path | None = None) -> dict:
     return {"observables": obs, "series": series, "fields": fields}
 
 
+def unpack_meshes(dest: Path) -> Path:
+    """Copy the stored meshes (``meshes/*.msh.gz`` and their sidecars) into the mesh cache ``dest``."""
+    dest.mkdir(parents=True, exist_ok=True)
+    for gz in (HERE / "meshes").glob("*.msh.gz"):
+        with gzip.open(gz) as src, open(dest / gz.name[:-3], "wb") as dst:
+            shutil.copyfileobj(src, dst)
+        shutil.copy(gz.with_name(gz.name[:-7] + ".json"), dest)
+    return dest
+
+
+def record_fresh(name: str, cache_dir: Path) -> dict:
+    """:func:`record` in a new Python process (module doc: why)."""
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(HERE.parent), os.environ.get("PYTHONPATH", "")]))
+    code = ("import json, sys; from pathlib import Path; from regression.cases import record; "
+            f"print('@@' + json.dumps(record({name!r}, Path({str(cache_dir)!r}))))")
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env)
+    if done.returncode:
+        raise RuntimeError(f"regression case {name} failed:\n{done.stderr[-3000:]}")
+    line = [ln for ln in done.stdout.splitlines() if ln.startswith("@@")][-1]
+    return json.loads(line[2:])
+
+
 def main(argv: list[str]) -> None:
     names = [a for a in argv if not a.startswith("--")] or list(CASES)
     data = json.loads(BASELINE.read_text()) if BASELINE.exists() else {}
-    for n in names:
-        print(f"recording {n} ...", flush=True)
-        data[n] = record(n)
-        if "--write" in argv:
-            BASELINE.write_text(json.dumps(data, indent=1, sort_keys=True) + "\n")
+    with tempfile.TemporaryDirectory() as tmp:
+        meshes = unpack_meshes(Path(tmp))
+        for n in names:
+            print(f"recording {n} ...", flush=True)
+            data[n] = record_fresh(n, meshes)
+            if "--write" in argv:
+                BASELINE.write_text(json.dumps(data, indent=1, sort_keys=True) + "\n")
 
 
 if __name__ == "__main__":
