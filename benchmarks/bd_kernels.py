@@ -32,13 +32,13 @@ def main():
 
     from skfem import Basis, ElementTetP2
 
-    from fem_flag.polymer.coupled import prepare_helix
+    from fem_flag.cases import coupled_setup
     from fem_flag.polymer.engine import CoupledEngine
     from fem_flag.polymer.params import PolymerParams
     from fem_flag.scene import load_scene
 
     t0 = time.perf_counter()
-    setup = prepare_helix(load_scene(a.scene))
+    setup = coupled_setup(load_scene(a.scene))
     print(f"setup {time.perf_counter() - t0:.1f} s: {setup.info['cells']} cells, "
           f"{setup.info['velocity_dofs']} velocity dofs, solver {setup.info['solver']}")
     pr = setup.problem

@@ -25,7 +25,7 @@ import sys
 CHILD = r"""
 import json, resource, sys, time, tempfile
 from fem_flag.scene import load_scene
-from fem_flag.simulation import run
+from fem_flag.runner import run
 scene_name, h, solver, penalty = sys.argv[1], float(sys.argv[2]), sys.argv[3], sys.argv[4]
 flow = {"solver": solver} if penalty == "scene" else {"solver": solver, "penalty": float(penalty)}
 scene = load_scene(scene_name).with_updates(mesh={"h_body": h}, flow=flow)

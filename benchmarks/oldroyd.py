@@ -64,7 +64,7 @@ def case_3d(steps, n=8):
 
 
 def case_helix(steps, log):
-    """The helix scene's own Oldroyd-B set-up (fem_flag.simulation), De = 1, dt = 0.05."""
+    """The helix scene's own Oldroyd-B set-up (fem_flag.cases.helix), De = 1, dt = 0.05."""
     import fem_flag
 
     form = "log-conformation" if log else "stress (BDF2)"

@@ -9,8 +9,8 @@ from .scene import Scene, SceneError, load_scene, scene_from_dict
 
 
 def run(scene, out=None, cache_dir=None):
-    """Run a scene (a :class:`Scene`, TOML path or embedded name); see :func:`fem_flag.simulation.run`."""
-    from .simulation import run as _run
+    """Run a scene (a :class:`Scene`, TOML path or embedded name); see :func:`fem_flag.runner.run`."""
+    from .runner import run as _run
 
     return _run(scene, out=out, cache_dir=cache_dir)
 

@@ -55,7 +55,7 @@ def cmd_scenes(args) -> int:
 
 
 def cmd_run(args) -> int:
-    from .simulation import run
+    from .runner import run
 
     scene = _scene(args)
     out = Path(args.out) if args.out else Path("results") / scene.name

@@ -6,13 +6,30 @@ from pathlib import Path
 
 
 class PolymerBlowUp(RuntimeError):
-    """The polymer state became invalid; ``step`` (index of the step that failed) and ``reason``."""
+    """The polymer state became invalid: a named stop of an unsteady run (CLI exit status 3).
 
-    def __init__(self, step: int, reason: str, checkpoint: Path | None = None):
+    Attributes
+    ----------
+    step : int
+        Index of the step that failed (0-based: the steps before it are good).
+    reason : str
+        What went wrong, one line.
+    checkpoint : Path or None
+        The last good checkpoint, when the run wrote one (set by the checkpoint writer).
+    details : dict
+        More facts for the breakdown report: ``time`` (1/ω) at which the bad state was found,
+        ``cause`` (the short reason), ``min_eigenvalue`` of the conformation (Oldroyd-B).
+    """
+
+    def __init__(self, step: int, reason: str, checkpoint: Path | None = None, details: dict | None = None):
         self.step = int(step)
         self.reason = str(reason)
         self.checkpoint = checkpoint
-        msg = f"polymer blow-up at step {step}: {reason}"
-        if checkpoint is not None:
-            msg += f" (last good checkpoint: {checkpoint})"
-        super().__init__(msg)
+        self.details = dict(details or {})
+        super().__init__(self.reason)
+
+    def __str__(self) -> str:
+        msg = f"polymer blow-up at step {self.step}: {self.reason}"
+        if self.checkpoint is not None:
+            msg += f" (last good checkpoint: {self.checkpoint})"
+        return msg

@@ -191,10 +191,10 @@ class PolymerSpec(_Strict):
     seed: Annotated[int, Field(ge=0)] = 0
     region_radius: Positive = 2.4
     iterations: Annotated[int, Field(ge=1)] = 1
-    # equilibrium twins on the same (rotated) noise, subtracted from U, N, D (fem_flag.polymer.coupled)
+    # equilibrium twins on the same (rotated) noise, subtracted from U, N, D (fem_flag.polymer.engine)
     control_variate: bool = False
     # each half of the dumbbells is advected by the other half's doubled flow, so no simulated
-    # dumbbell feels its own (weighted) point forces (fem_flag.polymer.coupled)
+    # dumbbell feels its own (weighted) point forces (fem_flag.polymer.engine)
     self_exclusion: bool = True
     checkpoint_every: Annotated[int, Field(ge=1)] | None = None
     # Oldroyd-B only: carry log c (Fattal–Kupferman) instead of τ (fem_flag.polymer.oldroyd)

@@ -50,7 +50,8 @@ import numpy as np
 
 from fem_flag import run
 from fem_flag.errors import PolymerBlowUp
-from fem_flag.polymer.coupled import prepare_helix, run_coupled
+from fem_flag.cases import coupled_setup
+from fem_flag.runner import simulate_coupled
 from fem_flag.polymer.params import PolymerParams
 from fem_flag.scene import scene_from_dict
 
@@ -75,7 +76,7 @@ KEYS = ("U_over_U0", "N_over_N0")
 
 # Mesh, problem, solver for the dumbbells (factored once)
 region = 0.5 * base["geometry"]["lateral_size"]
-setup = prepare_helix(scene_from_dict(base), region_radius=region)
+setup = coupled_setup(scene_from_dict(base), region_radius=region)
 
 
 def steps_for(De: float) -> tuple[float, float]:
@@ -111,7 +112,7 @@ for De in args.de:
                       seed=args.seed, dt=dt, t_end=t_end, region_radius=region, b=args.b)
     row = {"De": De, "dt": dt, "t_end": t_end}
     try:
-        bd = run_coupled(None, p, progress=False, setup=setup)
+        bd = simulate_coupled(params=p, progress=False, setup=setup)
         row.update({"window": bd.quasi_steady["window"], "BD": {k: bd.quasi_steady[k] for k in KEYS},
                     "BD_transient": {k: np.asarray(bd.series[k]).tolist() for k in ("t",) + KEYS}})
     except PolymerBlowUp as e:  # a result too: reported in the table, no comparison

@@ -4,7 +4,7 @@ feel its own point forces?
 A simulated dumbbell stands for w real ones (w ∝ γ V / (N Gd²)), so the flow its own forces
 induce at its beads scales as w H Q / (η_s h): a spurious extra relaxation that grows as the
 mesh is refined and vanishes only as N → ∞.  With ``self_exclusion`` (the default) each half of
-the ensemble is advected by the other half's doubled flow (fem_flag.polymer.coupled).
+the ensemble is advected by the other half's doubled flow (fem_flag.polymer.engine).
 
 Scene: the prolate spheroid (a/b = 0.35) rotating about its axis in the x-periodic box 4×10×10,
 Hookean dumbbells De = 0.1, Gd = 0.05, γ = 0.05 (Oldroyd-B limit: N/N0 ≈ 1 + γ less a thin
@@ -20,7 +20,8 @@ import argparse
 import json
 import math
 
-from fem_flag.polymer.coupled import prepare_spheroid, run_coupled
+from fem_flag.cases import coupled_setup
+from fem_flag.runner import simulate_coupled
 from fem_flag.polymer.params import PolymerParams
 from fem_flag.scene import scene_from_dict
 
@@ -37,12 +38,12 @@ for h in (0.12, 0.08):
     scene = scene_from_dict({"geometry": {"kind": "spheroid", "semi_axes": [1.0, 0.35], "box": [4.0, 10.0, 10.0],
                                           "motion": "rotation"},
                              "mesh": {"h_body": h, "h_far": 1.5}})
-    setup = prepare_spheroid(scene)
+    setup = coupled_setup(scene)
     # Main loop
     for se in (False, True):
         p = PolymerParams(model="hookean", De=0.1, Gd=0.05, gamma=0.05, dumbbells=args.dumbbells, seed=args.seed,
                           dt=0.005, t_end=args.t_end, control_variate=True, self_exclusion=se)
-        q = run_coupled(None, p, progress=False, setup=setup).quasi_steady
+        q = simulate_coupled(params=p, progress=False, setup=setup).quasi_steady
         row = {"h_body": h, "cells": setup.info["cells"], "self_exclusion": se,
                "N_over_N0": q["N_over_N0"], "N_cv_over_N0": q["N_cv_over_N0"]}
         rows.append(row)

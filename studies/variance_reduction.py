@@ -2,7 +2,7 @@
 
 Equilibrium twins, driven by the main dumbbells' Brownian increments (rotated into each twin's
 local frame) and not coupled to the flow, are subtracted from the force/torque estimate (their
-expectation vanishes by the helix's dyad symmetry, fem_flag.polymer.coupled); the variance-
+expectation vanishes by the helix's dyad symmetry, fem_flag.polymer.engine); the variance-
 reduction factor is (se_raw / se_cv)² of the quasi-steady U/U0 and N/N0 (standard errors from
 the integrated autocorrelation time, so the factors themselves are uncertain by tens of percent
 at this run length).
@@ -17,7 +17,8 @@ import json
 
 import numpy as np
 
-from fem_flag.polymer.coupled import prepare_helix, run_coupled
+from fem_flag.cases import coupled_setup
+from fem_flag.runner import simulate_coupled
 from fem_flag.polymer.params import PolymerParams
 from fem_flag.scene import scene_from_dict
 
@@ -31,14 +32,14 @@ scene = scene_from_dict({"geometry": {"kind": "helix", "filament_radius": 0.2, "
                          "mesh": {"h_body": 0.1, "h_far": 1.0}})
 
 # Mesh, problem, solver (factored once, shared by both runs)
-setup = prepare_helix(scene)
+setup = coupled_setup(scene)
 
 # Main loop: De = 0.5 and 1 with the control variate switched on
 factors = {}
 for De in (0.5, 1.0):
     p = PolymerParams(model="hookean", De=De, Gd=0.55, gamma=0.05, dumbbells=args.dumbbells, seed=args.seed,
                       dt=0.02, t_end=args.t_end, control_variate=True)
-    res = run_coupled(scene, p, progress=False, setup=setup)
+    res = simulate_coupled(params=p, progress=False, setup=setup)
     q = res.quasi_steady
     # Analysis
     half = len(res.series["t"]) // 2

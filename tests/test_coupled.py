@@ -12,7 +12,8 @@ import pytest
 
 from fem_flag.io.checkpoint import read_checkpoint
 from fem_flag.errors import PolymerBlowUp
-from fem_flag.polymer.coupled import couette_setup, prepare_helix, run_coupled
+from fem_flag.cases import couette_setup, coupled_setup
+from fem_flag.runner import simulate_coupled
 from fem_flag.polymer.engine import CoupledEngine
 from fem_flag.polymer.params import PolymerParams
 from fem_flag.polymer.stress import helical_bins, kramers_kirkwood
@@ -25,7 +26,7 @@ COARSE = {"geometry": {"kind": "helix", "filament_radius": 0.2, "lateral_size": 
 @pytest.fixture(scope="module")
 def helix(tmp_path_factory):
     scene = scene_from_dict(COARSE)
-    return prepare_helix(scene, cache_dir=tmp_path_factory.mktemp("meshes"), solver_kind="direct")
+    return coupled_setup(scene, cache_dir=tmp_path_factory.mktemp("meshes"), solver_kind="direct")
 
 
 def _params(**kw):
@@ -60,7 +61,7 @@ def test_weight_gives_polymer_viscosity_in_shear():
     g = 0.05  # small: the self-interaction of a bead with its own spread force is ∝ γ/N (6 % at γ=1)
     p = PolymerParams(model="hookean", De=1.0, Gd=0.05, gamma=g, dumbbells=20_000, seed=2, dt=0.02,
                       t_end=8.0)
-    r = run_coupled(None, p, progress=False, setup=st)
+    r = simulate_coupled(params=p, progress=False, setup=st)
     t = r.series["t"]
     m = t >= 3.0
     groups = np.array([r.series[f"wall_shear_g{j}"][m].mean() for j in range(G)])
@@ -79,7 +80,7 @@ def test_weight_gives_polymer_viscosity_in_shear():
 
 
 def test_gamma_zero_is_newtonian_exactly(helix):
-    r = run_coupled(None, _params(gamma=0.0), progress=False, setup=helix)
+    r = simulate_coupled(params=_params(gamma=0.0), progress=False, setup=helix)
     # zero weight: the load is exactly zero and the right-hand side is the Newtonian one bit for bit;
     # 1e-12 relative only allows for multi-threaded PARDISO back-solve noise (1e-11 absolute on x)
     assert np.allclose(r.series["U_over_U0"], 1.0, rtol=0, atol=1e-12)
@@ -109,11 +110,11 @@ def test_load_spreading_is_transpose_and_force_free(helix):
 @pytest.mark.parametrize("model", ["hookean", "fene"])
 def test_restart_is_bit_identical(helix, tmp_path, model):
     kw = dict(model=model, b=40.0 if model == "fene" else None, control_variate=True, dumbbells=1500)
-    full = run_coupled(None, _params(t_end=0.12, **kw), progress=False, setup=helix)
+    full = simulate_coupled(params=_params(t_end=0.12, **kw), progress=False, setup=helix)
     ck = tmp_path / "ck.h5"
-    first = run_coupled(None, _params(t_end=0.06, **kw), progress=False, setup=helix, checkpoint=ck)
+    first = simulate_coupled(params=_params(t_end=0.06, **kw), progress=False, setup=helix, checkpoint=ck)
     assert read_checkpoint(ck)["step"] == 3 and first.state["step"] == 3
-    rest = run_coupled(None, _params(t_end=0.12, **kw), progress=False, setup=helix, restart=ck)
+    rest = simulate_coupled(params=_params(t_end=0.12, **kw), progress=False, setup=helix, restart=ck)
     for k in ("rc", "Q", "Q_eq", "cells"):
         assert np.array_equal(full.state[k], rest.state[k]), k
     for k, v in full.series.items():
@@ -126,7 +127,7 @@ def test_control_variate_is_uncoupled_and_starts_as_the_polymer_part(helix):
     # Its loads never reach the flow: the main trajectory is bit-identical with and without it.
     # At t = 0 the twins are equal (Q_eq = Q) and the observables are linear in the load, so
     # N_eq(0) = N(0) − N0 and U_eq(0) = U(0) − U0 (to round-off of the two solves).
-    off, on = (run_coupled(None, _params(control_variate=cv, dumbbells=1500), progress=False, setup=helix)
+    off, on = (simulate_coupled(params=_params(control_variate=cv, dumbbells=1500), progress=False, setup=helix)
                for cv in (False, True))
     for k in ("rc", "Q", "cells"):
         assert np.array_equal(off.state[k], on.state[k]), k
@@ -168,7 +169,7 @@ def test_blow_up_has_a_named_reason_and_keeps_the_checkpoint(helix, tmp_path):
     ck = tmp_path / "ck.h5"
     p = _params(dt=6.0, t_end=600.0, checkpoint_every=1)
     with pytest.raises(PolymerBlowUp) as e:
-        run_coupled(None, p, progress=False, setup=helix, checkpoint=ck)
+        simulate_coupled(params=p, progress=False, setup=helix, checkpoint=ck)
     assert e.value.step >= 1
     assert e.value.reason.split(" (")[0] in ("connector longer than the period", "non-finite bead state") \
         or "outside the mesh" in e.value.reason
@@ -184,7 +185,7 @@ def test_independent_of_numba_thread_count(helix):
     try:
         for th in (1, 2):
             numba.set_num_threads(th)
-            out.append(run_coupled(None, _params(model="fene", b=40.0, iterations=2), progress=False,
+            out.append(simulate_coupled(params=_params(model="fene", b=40.0, iterations=2), progress=False,
                                    setup=helix))
     finally:
         numba.set_num_threads(old)
@@ -297,7 +298,7 @@ def test_helix_candidate_prefilter_is_exact():
     # The prefilter may only skip points that bounce_helix leaves untouched: on random points
     # around the tube (many inside it) both give bit-identical results, and it skips most points.
     from fem_flag.fem.points import bounce_helix
-    from fem_flag.polymer.coupled import helix_candidates
+    from fem_flag.cases import helix_candidates
 
     phi = 0.27 * math.pi
     alpha, R, rf = math.cos(phi), math.sin(phi), 0.1
@@ -403,14 +404,14 @@ TRANSLATION = {"geometry": {"kind": "spheroid", "semi_axes": [1.0, 0.35], "box":
 def test_translating_spheroid_inflow_outflow(tmp_path):
     # γ = 0: D/D0 = 1 to round-off.  Dumbbells are advected at −x̂ through the body frame and
     # recycled from the outflow to the inflow layer, so all stay in the box and the count is kept.
-    from fem_flag.polymer.coupled import prepare_spheroid
+    from fem_flag.cases import coupled_setup
 
     scene = scene_from_dict({**TRANSLATION, "polymer": {"model": "hookean", "De": 0.2, "Gd": 0.2, "gamma": 0.0,
                                                         "dumbbells": 3000, "seed": 1}})
-    setup = prepare_spheroid(scene, cache_dir=tmp_path)
+    setup = coupled_setup(scene, cache_dir=tmp_path)
     assert setup.newtonian["D0"] > 0 and setup.period is None
     p = PolymerParams(model="hookean", De=0.2, Gd=0.2, gamma=0.0, dumbbells=3000, seed=1, dt=0.05, t_end=3.0)
-    res = run_coupled(None, p, progress=False, setup=setup)
+    res = simulate_coupled(params=p, progress=False, setup=setup)
     assert np.allclose(res.series["D_over_D0"], 1.0, rtol=0, atol=1e-12)
     rc = res.state["rc"]
     (xlo, xhi), (ylo, yhi), (zlo, zhi) = (-3.0, 3.0), (-1.5, 1.5), (-1.5, 1.5)

@@ -15,7 +15,7 @@ import pytest
 
 from fem_flag.analytic import rft, spheroid
 from fem_flag.scene import load_scene, scene_from_dict
-from fem_flag.simulation import run
+from fem_flag.runner import run
 
 PHI = 0.27 * math.pi
 PITCH = 2 * math.pi * math.cos(PHI)

@@ -41,7 +41,7 @@ def test_mesh_is_conforming_periodic_and_the_body_is_the_sheet():
 
 def _newtonian_speed(b, H, h_body=0.04):
     from fem_flag.scene import scene_from_dict
-    from fem_flag.simulation import sheet_solver
+    from fem_flag.cases import sheet_solver
 
     scene = scene_from_dict({"geometry": {"kind": "sheet", "amplitude": b, "half_height": H},
                              "mesh": {"h_body": h_body, "h_far": 0.4, "growth": 0.3}})

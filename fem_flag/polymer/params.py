@@ -83,3 +83,16 @@ class PolymerParams:
 
 
 # ------------------------------------------------------------------------------------------------
+
+
+def _from_scene(cls, scene) -> "PolymerParams":
+    """The dumbbell parameters of a validated scene (its ``[polymer]`` and ``[time]``)."""
+    ps, ts = scene.polymer, scene.time
+    dt, t_end = (ts.dt, ts.t_end) if ts is not None else (0.01, 1.0)  # the scene's [time] defaults
+    return cls(model=ps.model, De=ps.De, Gd=ps.Gd, gamma=ps.gamma, b=ps.b, dumbbells=ps.dumbbells, seed=ps.seed,
+               dt=dt, t_end=t_end, region_radius=ps.region_radius, iterations=ps.iterations,
+               checkpoint_every=ps.checkpoint_every, control_variate=ps.control_variate,
+               self_exclusion=ps.self_exclusion)
+
+
+PolymerParams.from_scene = classmethod(_from_scene)

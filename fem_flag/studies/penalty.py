@@ -9,6 +9,8 @@ from pathlib import Path
 
 import numpy as np
 
+from ..cases import case_for
+from ..fem.solvers import make_solver
 from ..scene import Scene
 from .convergence import flatten_observables, observed_order, richardson
 from .refine import SKIP
@@ -23,20 +25,18 @@ def penalty_study(scene: Scene, eps: list[float], progress: bool = False, cache_
     (requires a constant ratio between successive ε); the extrapolated O* is
     the Richardson estimate with that rate.
     """
-    from ..fem.solvers import make_solver
-    from ..simulation import build_mesh, newtonian_observables, operator
-
     eps = sorted(eps, reverse=True)
     ratios = np.array(eps[:-1]) / np.array(eps[1:])
     ratio = float(ratios[0])
     uniform = bool(np.allclose(ratios, ratio, rtol=1e-6))
-    bm = build_mesh(scene, cache_dir=cache_dir)
+    case = case_for(scene)
+    bm = case.build_mesh(scene, cache_dir=cache_dir)
     rows = []
     for i, e in enumerate(eps):
         t0 = time.perf_counter()
-        prob = operator(scene, bm, penalty=e)
+        prob = case.operator(scene, bm, penalty=e)
         solver = make_solver(prob, scene.flow.solver)
-        obs, _ = newtonian_observables(scene, prob, solver, bm)
+        obs, _ = case.newtonian(scene, prob, solver, bm)
         obs = {k: v for k, v in flatten_observables(obs).items() if k not in SKIP}
         rows.append({"penalty": e, "wall_seconds": time.perf_counter() - t0, **obs})
         if progress:

@@ -9,7 +9,10 @@ from pathlib import Path
 
 import numpy as np
 
+from ..io.results import write_json
+from ..runner import run
 from ..scene import Scene
+from ..viz.plots import convergence_png
 from .convergence import flatten_observables, observed_order, richardson
 
 logger = logging.getLogger(__name__)
@@ -39,7 +42,6 @@ def refinement_study(
     With ``out`` the table is rewritten after every level, so a level that
     fails (e.g. out of memory) loses nothing already computed.
     """
-    from ..simulation import run
 
     if refine not in ("body", "all"):
         raise ValueError(f"refine must be 'body' or 'all', got {refine!r}")
@@ -109,8 +111,6 @@ def _tabulate(scene: Scene, rows: list[dict]) -> dict:
 
 def write_refinement(table: dict, out: Path) -> dict:
     """CSV, JSON and a PNG (observable and relative change vs h) into ``out``."""
-    from ..io.results import write_json
-
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     files = {"json": write_json(table, out / "refinement.json")}
@@ -121,31 +121,9 @@ def write_refinement(table: dict, out: Path) -> dict:
         w.writerows(rows)
     files["csv"] = out / "refinement.csv"
     try:
-        files["png"] = _plot(table, out / "refinement.png")
+        h = [r["h_body"] for r in rows]
+        series = {name: (a["values"], a["change"]) for name, a in table["analysis"].items()}
+        files["png"] = convergence_png(h, series, out / "refinement.png")
     except Exception as err:  # a plot must never cost the numbers
         logger.warning("refinement plot not written: %s", err)
     return files
-
-
-def _plot(table: dict, path: Path) -> Path:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    h = np.array([r["h_body"] for r in table["rows"]])
-    names = list(table["analysis"])
-    fig, axes = plt.subplots(1, 2, figsize=(10, 4))
-    for name in names:
-        a = table["analysis"][name]
-        axes[0].plot(h, np.array(a["values"]) / a["values"][-1], "o-", label=name)
-        axes[1].loglog(h[1:], a["change"][1:], "o-", label=name)
-    axes[0].set(xscale="log", xlabel="h_body (1/k)", ylabel="value / finest", title="observables")
-    axes[1].set(xlabel="h_body (1/k)", ylabel="relative change per level", title="convergence")
-    for ax in axes:
-        ax.legend(fontsize=8)
-        ax.grid(alpha=0.3)
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path

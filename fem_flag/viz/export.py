@@ -1,4 +1,5 @@
-"""Off-screen pyvista contours of a plane section (velocity now, polymer stress later).
+"""Off-screen pyvista pictures from plain arrays: a plane section of a tetrahedral field, a 2-D
+triangle field, a binned map.  No physics here: the caller says what to draw and how to frame it.
 
 pyvista and VTK are imported lazily so that the numerical core never needs them.
 """
@@ -79,42 +80,23 @@ def plane_contour_png(
     return _save_view(plotter, path, window)
 
 
-def cross_section_png(result, path: Path, scalar: str = "velocity magnitude", label: str | None = None) -> Path:
-    """``scalar`` (default the velocity magnitude) on the section x = mid-box, body outlined."""
-    from ..io.results import vertex_fields
-
-    m = result.body_mesh.mesh
-    x_mid = 0.5 * (m.p[0].min() + m.p[0].max())
-    g = result.scene.geometry
-    half = 1.5 * (g.helix_radius + g.filament_radius) if g.kind == "helix" else 2.0 * g.semi_axes[1]
-    return plane_contour_png(
-        m.p.T,
-        m.t.T,
-        vertex_fields(result),
-        scalar,
-        path,
-        origin=(x_mid, 0.0, 0.0),
-        normal=(1.0, 0.0, 0.0),
-        body_cells=m.subdomains["body"],
-        title=f"{result.scene.name}: {label or 'speed'} on the section x = {x_mid:.3g}"
-              + (" (lab frame, held rotation)" if label is None else ""),
-        window=half,
-    )
-
-
-def triangle_png(result, path: Path, scalar: str = "velocity magnitude", label: str | None = None,
+def triangle_png(points: np.ndarray, triangles: np.ndarray, point_data: dict, scalar: str, path: Path,
+                 body_cells: np.ndarray | None = None, title: str = "", label: str | None = None,
                  window: float | None = None, size=(1000, 700)) -> Path:
-    """``scalar`` on a 2-D (triangle) result, body outlined; the view spans |y| <= ``window``."""
+    """``scalar`` on a 2-D triangle mesh, body outlined; the view spans |y| <= ``window``.
+
+    Parameters
+    ----------
+    points : (n, 2) vertex coordinates (1/k);  triangles : (m, 3) vertex indices.
+    point_data : name -> (n,) or (n, 2) arrays; the ``velocity`` vector also gets its magnitude.
+    """
     _headless()
     import pyvista as pv
 
-    from ..io.results import vertex_fields
-
     pv.OFF_SCREEN = True
-    m = result.body_mesh.mesh
-    pts = np.column_stack([m.p.T, np.zeros(m.p.shape[1])])
-    grid = pv.UnstructuredGrid({pv.CellType.TRIANGLE: np.asarray(m.t.T, dtype=np.int64)}, pts)
-    for k, v in vertex_fields(result).items():
+    pts = np.column_stack([np.asarray(points), np.zeros(len(points))])
+    grid = pv.UnstructuredGrid({pv.CellType.TRIANGLE: np.asarray(triangles, dtype=np.int64)}, pts)
+    for k, v in point_data.items():
         v = np.asarray(v)
         if v.ndim == 2 and v.shape[1] == 2:  # 2-D vectors: VTK wants three components
             v = np.column_stack([v, np.zeros(len(v))])
@@ -123,10 +105,12 @@ def triangle_png(result, path: Path, scalar: str = "velocity magnitude", label: 
             grid.point_data["velocity magnitude"] = np.linalg.norm(v, axis=1)
     plotter = pv.Plotter(off_screen=True, window_size=list(size))
     plotter.add_mesh(grid, scalars=scalar, cmap="viridis", scalar_bar_args={"title": label or scalar})
-    body = grid.extract_cells(np.asarray(m.subdomains["body"]))
-    plotter.add_mesh(body.extract_feature_edges(boundary_edges=True, feature_edges=False, manifold_edges=False,
-                                                  non_manifold_edges=False), color="black", line_width=2)
-    plotter.add_text(f"{result.scene.name}: {label or scalar} (frame of the wave)", font_size=10)
+    if body_cells is not None:
+        body = grid.extract_cells(np.asarray(body_cells))
+        plotter.add_mesh(body.extract_feature_edges(boundary_edges=True, feature_edges=False, manifold_edges=False,
+                                                      non_manifold_edges=False), color="black", line_width=2)
+    if title:
+        plotter.add_text(title, font_size=10)
     plotter.view_xy()
     return _save_view(plotter, path, window)
 

@@ -1,0 +1,94 @@
+"""The driver: compose a scene's case with its model and run them.
+
+Data path::
+
+    scene (validated TOML) → case.build_mesh → case.operator / model set-up → model steps
+      (one time loop, :class:`fem_flag.operations.March`, for every unsteady model)
+      → observables and fields → RunResult → writers (:mod:`fem_flag.io`, :mod:`fem_flag.viz`)
+
+The driver picks ``CASES[scene.geometry.kind]`` and ``MODELS[scene.polymer.model]``; neither
+branches on the other.  It writes no files: operations given to :meth:`Driver.run` (checkpoint
+writers, breakdown reports) and the writers of :func:`fem_flag.runner.run` do.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .cases import CASES
+from .models import MODELS
+from .provenance import provenance
+from .scene import Scene
+
+logger = logging.getLogger(__name__)
+
+__all__ = ["Driver", "RunResult"]
+
+
+@dataclass
+class RunResult:
+    """What a run produced.  ``observables`` holds plain floats (units of :mod:`fem_flag.cases.base`)."""
+
+    scene: Scene
+    observables: dict
+    mesh_info: dict
+    timings: dict
+    solver_info: dict
+    fields: dict = field(repr=False, default_factory=dict)
+    series: dict | None = field(repr=False, default=None)
+    polymer: dict | None = None
+    structure: dict | None = field(repr=False, default=None)  # helical-symmetry bins (dumbbell scenes)
+    problem: object = field(repr=False, default=None)
+    body_mesh: object = field(repr=False, default=None)
+    solver: object = field(repr=False, default=None)  # the factored solver, reusable for more right-hand sides
+    view: dict = field(repr=False, default_factory=dict)  # how the case frames its pictures
+
+    def to_dict(self) -> dict:
+        """results.json: scene, observables, mesh, solver, timings, provenance (+ polymer, series)."""
+        out = {
+            "scene": self.scene.to_dict(),
+            "observables": self.observables,
+            "mesh": self.mesh_info,
+            "solver": self.solver_info,
+            "timings": self.timings,
+            "provenance": provenance(self.scene),
+        }
+        if self.polymer is not None:
+            out["polymer"] = self.polymer
+        if self.series is not None:
+            out["series"] = {k: np.asarray(v).tolist() for k, v in self.series.items()}
+        return out
+
+
+class Driver:
+    """Run one scene: ``Driver(scene).run(operations=...)``.
+
+    Parameters
+    ----------
+    scene : a validated :class:`~fem_flag.scene.Scene`.
+    cache_dir : mesh cache directory (default: :func:`fem_flag.mesh.default_cache_dir`).
+    """
+
+    def __init__(self, scene: Scene, cache_dir=None):
+        self.scene = scene
+        self.cache_dir = cache_dir
+        self.case = CASES[scene.geometry.kind]
+        self.model = MODELS[scene.polymer.model]
+
+    def run(self, operations=(), **model_options) -> RunResult:
+        """Mesh, then the model on the case; ``operations`` are attached to the time loop of an
+        unsteady model (ignored by a Newtonian one).  ``timings`` holds seconds per phase."""
+        timings: dict = {}
+        t0 = time.perf_counter()
+        bm = self.case.build_mesh(self.scene, cache_dir=self.cache_dir)
+        timings["mesh"] = time.perf_counter() - t0
+        logger.info("mesh: %d cells (%s)", bm.stats["cells"], "cached" if bm.stats.get("cached") else "generated")
+        out = self.model.run(self.scene, self.case, bm, timings, operations=operations, **model_options)
+        return RunResult(scene=self.scene, observables=out.observables, mesh_info=out.mesh_info, timings=timings,
+                         solver_info=out.solver_info, fields=out.fields, series=out.series, polymer=out.polymer,
+                         structure=out.structure, problem=out.problem, body_mesh=bm, solver=out.solver,
+                         view=self.case.view(self.scene, bm))

@@ -1,0 +1,108 @@
+"""The Oldroyd-B continuum (``polymer.model = 'oldroyd-b'``) on any case that offers it.
+
+η_s = 1, η_p = γ, λ = De (time unit 1/ω), from rest at t = 0, stress form (BDF2) or, with
+``polymer.log_conformation``, the first-order log-conformation form
+(:mod:`fem_flag.polymer.oldroyd`).  Every step records the case's observables and the minimum
+conformation eigenvalue; the quasi-steady means over the second half of the run
+(:func:`fem_flag.stats.quasi_steady`) become the observables, with the ratios to the Newtonian
+reference of the same mesh.  Loss of positive definiteness (or a diverging log) stops the run
+with a named reason (:class:`~fem_flag.errors.PolymerBlowUp`, ``details`` for the breakdown report).
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+
+import numpy as np
+
+from fem_flag.errors import PolymerBlowUp
+from fem_flag.operations import March, ProgressBar
+from fem_flag.polymer.oldroyd import ViscoelasticBreakdown
+from fem_flag.stats import quasi_steady
+
+from .base import ModelOutput
+
+logger = logging.getLogger(__name__)
+
+
+class OldroydStepper:
+    """One Oldroyd-B step per ``advance`` (the last one shortened to land on ``t_end``)."""
+
+    def __init__(self, sol, observe, dt: float, t_end: float):
+        self.sol, self.observe, self.dt, self.t_end = sol, observe, float(dt), float(t_end)
+        self.n_steps = int(round(t_end / dt))
+        self._tol = 1e-12 * max(1.0, abs(t_end))
+
+    @property
+    def step(self) -> int:
+        return self.sol.steps
+
+    def done(self) -> bool:
+        if self.sol.time >= self.t_end - self._tol:
+            return True
+        return min(self.dt, self.t_end - self.sol.time) < 1e-9 * self.dt
+
+    def advance(self) -> tuple[float, dict]:
+        sol = self.sol
+        try:
+            sol.step(min(self.dt, self.t_end - sol.time))
+            sol.check()
+        except ViscoelasticBreakdown as e:
+            raise PolymerBlowUp(sol.steps, f"Oldroyd-B: {e}", details={
+                "cause": e.reason, "time": e.time, "min_eigenvalue": e.min_eigenvalue,
+                "failed_step": int(round(e.time / self.dt))}) from None
+        obs = self.observe(sol)
+        obs["min_eigenvalue"] = sol.monitor.min_eig[-1]
+        return sol.time, obs
+
+    def checkpoint_payload(self):
+        """Oldroyd-B runs write no checkpoints yet."""
+        return None
+
+
+def stress_fields(sol, gamma: float) -> dict:
+    """Vertex fields of the P1 polymer stress, by η_p ω: ``tau_p`` (diagonal, then xy, xz, yz)
+    and its trace."""
+    dim = sol.mesh.dim()
+    nv = sol.mesh.p.shape[1]
+    tau = sol.tau[:, :, :nv] / (gamma if gamma > 0 else 1.0)
+    pairs = [(i, i) for i in range(dim)] + [(i, j) for i in range(dim) for j in range(i + 1, dim)]
+    return {"tau_p": np.stack([tau[i, j] for i, j in pairs], axis=1),
+            "tau_p_trace": sum(tau[i, i] for i in range(dim))}
+
+
+class OldroydModel:
+    """The Oldroyd-B model (module doc)."""
+
+    name = "oldroyd-b"
+
+    def run(self, scene, case, bm, timings: dict, operations=()) -> ModelOutput:
+        ps, ts = scene.polymer, scene.time
+        plan = case.oldroyd(scene, bm, timings)
+        sol = plan.solver
+        stepper = OldroydStepper(sol, plan.observe, ts.dt, ts.t_end)
+        march = March(stepper, {"t": []}, [ProgressBar(f"Oldroyd-B {case.kind}"), *operations],
+                      context={"scene": scene, "newtonian": plan.newtonian, "dt": ts.dt})
+        t0 = time.perf_counter()
+        series = march.run()
+        timings["time_loop"] = time.perf_counter() - t0
+        series = {k: np.asarray(v, dtype=float) for k, v in series.items()}
+        for key, (ref, ratio) in plan.ratios.items():
+            series[ratio] = series[key] / plan.newtonian[ref]
+        qs = quasi_steady({k: v for k, v in series.items() if k != "min_eigenvalue"})
+        obs = dict(plan.newtonian)
+        for k in plan.report:
+            if k in qs:
+                obs[k] = qs[k]["mean"]
+                obs[k + "_se"] = qs[k]["se"]  # time fluctuation of a deterministic run: ~0 once steady
+        obs.update(plan.extra)
+        obs["averaging_window"] = qs["window"]
+        obs["min_conformation_eigenvalue"] = float(series["min_eigenvalue"].min())
+        fields = {"u": sol.u, "p": sol.p, **stress_fields(sol, ps.gamma)}
+        polymer = {"model": "oldroyd-b", "De": ps.De, "gamma": ps.gamma, "log_conformation": ps.log_conformation,
+                   "quasi_steady": qs,
+                   "solver": {"steps": sol.steps, "stress_factorizations": sol.stress_factorizations,
+                              "gmres_iterations": sol.gmres_iterations, "timings": dict(sol.timings)}}
+        return ModelOutput(observables=obs, fields=fields, mesh_info=plan.mesh_info, solver_info=plan.solver_info,
+                           series=series, polymer=polymer, problem=plan.problem, solver=plan.core_solver)
