@@ -28,7 +28,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .common import require, require_positive
+from .base import require, require_positive
 
 logger = logging.getLogger(__name__)
 
