@@ -1,0 +1,191 @@
+"""The on-disk mesh cache: one ``<builder>-<key>.msh`` file per parameter set.
+
+A built mesh is stored as ``<builder>-<key>.msh`` (gmsh MSH 4.1, binary) with a
+``<builder>-<key>.json`` sidecar holding the builder, its version, the key, the
+parameters (rounded to 12 significant digits) and the build statistics.  The
+key (:func:`cache_key`) is the first 16 hex characters of a sha256 over the
+builder name and version, the rounded parameters and the gmsh version, so a
+changed parameter or a gmsh upgrade gives a new file.  Both files are written
+to temporary names and renamed into place, so an interrupted build leaves no
+usable entry behind.  Where the cache lives: :func:`default_cache_dir`.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import hashlib
+import json
+import logging
+import os
+import tempfile
+from collections.abc import Callable, Mapping
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+logger = logging.getLogger(__name__)
+
+#: Environment variable overriding the default mesh cache directory.
+CACHE_ENV = "FEM_FLAG_MESH_DIR"
+
+
+def default_cache_dir() -> Path:
+    """The default mesh cache directory.
+
+    Order: ``$FEM_FLAG_MESH_DIR`` if set; ``./meshes`` when the working
+    directory is the repository root (it holds ``meshes/README.md``); the
+    ``meshes/`` folder next to the package (editable install);
+    ``~/.cache/fem_flag`` otherwise.
+
+    Returns
+    -------
+    pathlib.Path
+    """
+    env = os.environ.get(CACHE_ENV)
+    if env:
+        return Path(env).expanduser()
+    here = Path.cwd() / "meshes"
+    if (here / "README.md").is_file():  # running from the repository root
+        return here
+    import fem_flag
+
+    repo = Path(fem_flag.__file__).resolve().parents[1] / "meshes"
+    if repo.is_dir():  # an editable install
+        return repo
+    return Path("~/.cache/fem_flag").expanduser()
+
+
+def _round_sig(value: Any, digits: int = 12) -> Any:
+    """Round floats (recursively in lists/tuples/dicts) to ``digits`` significant digits."""
+    if isinstance(value, bool) or value is None or isinstance(value, str):
+        return value
+    if isinstance(value, (int, np.integer)):
+        return int(value)
+    if isinstance(value, (float, np.floating)):
+        return float(f"{float(value):.{digits}g}")
+    if isinstance(value, Mapping):
+        return {str(k): _round_sig(v, digits) for k, v in value.items()}
+    if isinstance(value, (list, tuple, np.ndarray)):
+        return [_round_sig(v, digits) for v in value]
+    raise TypeError(f"cannot hash parameter of type {type(value).__name__}")
+
+
+def cache_key(builder: str, version: int, params: Mapping[str, Any]) -> str:
+    """Cache key of a mesh: first 16 hex chars of a sha256.
+
+    The hashed JSON contains the builder name and version, all parameters
+    (floats rounded to 12 significant digits) and the gmsh version.
+
+    Parameters
+    ----------
+    builder : str
+        Builder name (e.g. ``'helix'``); also the file-name prefix.
+    version : int
+        Builder version; bump it whenever the generated mesh changes.
+    params : mapping
+        All parameters that influence the mesh.
+
+    Returns
+    -------
+    str
+    """
+    import gmsh
+
+    payload = {
+        "builder": builder,
+        "version": int(version),
+        "params": _round_sig(dict(params)),
+        "gmsh": gmsh.__version__,
+    }
+    blob = json.dumps(payload, sort_keys=True, separators=(",", ":"))
+    return hashlib.sha256(blob.encode()).hexdigest()[:16]
+
+
+def _atomic_write_text(path: Path, text: str) -> None:
+    """Write ``text`` to ``path`` through a temporary file in the same folder and a rename.
+
+    Readers see either the old file or the complete new one, never a partial write.
+    """
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "w") as fh:
+            fh.write(text)
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+        raise
+
+
+def cached_build(
+    builder: str,
+    version: int,
+    params: Mapping[str, Any],
+    build: Callable[[Path], dict],
+    cache_dir: Path | str | None = None,
+    refresh: bool = False,
+) -> tuple[Path, dict]:
+    """Return the cached mesh file for ``params``, building it if needed.
+
+    Parameters
+    ----------
+    builder, version, params
+        See :func:`cache_key`.
+    build : callable
+        ``build(tmp_msh_path) -> stats``: writes the ``.msh`` file to the
+        given temporary path and returns a JSON-serialisable stats dict.
+    cache_dir : path, optional
+        Cache directory (default :func:`default_cache_dir`); created if
+        missing.
+    refresh : bool
+        Rebuild even if a cached file exists.
+
+    Returns
+    -------
+    (path, stats)
+        ``stats`` gets ``'cached'`` (bool) and ``'key'`` entries.
+
+    Notes
+    -----
+    The mesh is written to a temporary file in the cache directory and
+    renamed into place, then the ``.json`` sidecar likewise; a cache entry
+    counts only if both exist, so an interrupted build leaves nothing usable
+    behind.  Concurrent builds of the same key are harmless (last rename
+    wins; both files are equivalent).
+    """
+    cache_dir = Path(cache_dir).expanduser() if cache_dir is not None else default_cache_dir()
+    cache_dir.mkdir(parents=True, exist_ok=True)
+    key = cache_key(builder, version, params)
+    msh = cache_dir / f"{builder}-{key}.msh"
+    side = msh.with_suffix(".json")
+    if not refresh and msh.is_file() and side.is_file():
+        try:
+            meta = json.loads(side.read_text())
+            stats = dict(meta["stats"])
+            stats.update(cached=True, key=key)
+            logger.info("mesh cache hit %s", msh)
+            return msh, stats
+        except (ValueError, KeyError, OSError) as exc:  # corrupt sidecar: rebuild
+            logger.warning("ignoring unreadable cache sidecar %s (%s)", side, exc)
+    fd, tmp_name = tempfile.mkstemp(dir=cache_dir, prefix=f".{builder}-{key}.", suffix=".msh")
+    os.close(fd)
+    tmp = Path(tmp_name)
+    try:
+        logger.info("building %s mesh %s", builder, key)
+        stats = dict(build(tmp))
+        os.replace(tmp, msh)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            tmp.unlink()
+        raise
+    meta = {
+        "builder": builder,
+        "version": version,
+        "key": key,
+        "params": _round_sig(dict(params)),
+        "stats": stats,
+    }
+    _atomic_write_text(side, json.dumps(meta, indent=2, sort_keys=True) + "\n")
+    stats.update(cached=False, key=key)
+    return msh, stats
