@@ -48,9 +48,9 @@ def default_cache_dir() -> Path:
     here = Path.cwd() / "meshes"
     if (here / "README.md").is_file():  # running from the repository root
         return here
-    import fem_flag
-
-    repo = Path(fem_flag.__file__).resolve().parents[1] / "meshes"
+    # this file is <repository>/fem_flag/mesh/cache.py; found from here rather than by
+    # importing the package root, which imports this package (through the scenes)
+    repo = Path(__file__).resolve().parents[2] / "meshes"
     if repo.is_dir():  # an editable install
         return repo
     return Path("~/.cache/fem_flag").expanduser()
