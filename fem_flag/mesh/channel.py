@@ -18,9 +18,9 @@ import logging
 from dataclasses import dataclass, field
 from pathlib import Path
 
-import numpy as np
 
-from .common import cached_build, gmsh_session, read_physical_blocks, require, require_positive
+from .common import cached_build, gmsh_session, require, require_positive
+from .loaders import load_msh_2d
 
 logger = logging.getLogger(__name__)
 
@@ -126,36 +126,6 @@ def _build(tmp: Path, p: dict) -> dict:
         gmsh.write(str(tmp))
         n_el = sum(len(t) for t in gmsh.model.mesh.getElements(2)[1])
     return {"cells": int(n_el), "mesh_seconds": time.perf_counter() - t0}
-
-
-def load_msh_2d(path) -> object:
-    """Load a 2-D gmsh file into :class:`skfem.MeshTri` with named boundaries/subdomains."""
-    from skfem import MeshTri
-
-    m, names, tris, ttag, lines, ltag = read_physical_blocks(path, "triangle", "line")
-    if not tris:
-        raise ValueError(f"{path}: no triangles")
-    t = np.concatenate(tris).astype(np.int64)
-    tt = np.concatenate(ttag)
-    used, tn = np.unique(t, return_inverse=True)
-    remap = -np.ones(len(m.points), np.int64)
-    remap[used] = np.arange(used.size)
-    p = np.ascontiguousarray(m.points[used, :2].T, float)
-    mesh = MeshTri(p, np.ascontiguousarray(tn.reshape(t.shape).T))
-    # orientation is fixed by skfem; boundaries by facet lookup
-    fac = np.sort(mesh.facets.T, axis=1)
-    n = np.int64(p.shape[1])
-    fkey = fac[:, 0] * n + fac[:, 1]
-    order = np.argsort(fkey)
-    L = np.sort(remap[np.concatenate(lines).astype(np.int64)], axis=1)
-    lk = L[:, 0] * n + L[:, 1]
-    pos = order[np.clip(np.searchsorted(fkey, lk, sorter=order), 0, fkey.size - 1)]
-    if np.any(fkey[pos] != lk):
-        raise ValueError(f"{path}: boundary lines that are not mesh facets")
-    lt = np.concatenate(ltag)
-    boundaries = {names.get((1, int(g)), f"curve{g}"): np.unique(pos[lt == g]) for g in np.unique(lt)}
-    subdomains = {names.get((2, int(g)), f"surface{g}"): np.flatnonzero(tt == g) for g in np.unique(tt)}
-    return mesh.with_boundaries(boundaries).with_subdomains(subdomains)
 
 
 def cylinder_channel_mesh(
