@@ -30,7 +30,7 @@ from fem_flag.mesh import (
     spheroid_volume,
     tet_volumes,
 )
-from fem_flag.mesh.common import cache_key
+from fem_flag.mesh.cache import cache_key
 
 COARSE_HELIX = {"pitch_angle": 0.27, "filament_radius": 0.2, "lateral_size": 4.0, "h_body": 0.12, "h_far": 1.0}
 COARSE_SPHEROID = {"semi_axes": (1.0, 0.35), "h_body": 0.1, "h_far": 0.8}

@@ -20,13 +20,9 @@ load_msh, default_cache_dir, tet_volumes
 Meshes are cached by parameter hash (see :func:`default_cache_dir`).
 """
 
-from .common import (
-    BodyMesh,
-    default_cache_dir,
-    load_msh,
-    periodic_node_pairs,
-    tet_volumes,
-)
+from .base import BodyMesh
+from .cache import default_cache_dir
+from .loaders import load_msh, periodic_node_pairs, tet_volumes
 from .helix import helix_mesh, helix_volume
 from .sheet import sheet_mesh
 from .spheroid import spheroid_mesh, spheroid_volume

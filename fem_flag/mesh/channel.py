@@ -9,7 +9,7 @@ subdomain ``'fluid'`` (and ``'body'``, the disk, with ``fill=True``).
 Mesh size: ``h(d) = min(h_far, h_cyl + growth·d)`` with d the distance to the
 cylinder, and optionally ``h_wake`` in the wake strip R < x < R + wake_length,
 |y| < R (where the Oldroyd-B stress boundary layer leaves the cylinder).
-Meshes are cached by a hash of the parameters (:func:`.common.cached_build`).
+Meshes are cached by a hash of the parameters (:func:`.cache.cached_build`).
 """
 
 from __future__ import annotations
@@ -19,7 +19,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 
-from .common import cached_build, gmsh_session, require, require_positive
+from .base import require, require_positive
+from .cache import cached_build
+from .gmsh_tools import gmsh_session
 from .loaders import load_msh_2d
 
 logger = logging.getLogger(__name__)

@@ -18,9 +18,9 @@ helix points with ``s`` in ``[-delta, 2 pi + delta]``, intersected with the
 box and fragmented with it.  OCC approximates the swept surface, so the two
 end faces are translates only to ~1e-5 (length units): the periodic face
 pairing measures this mismatch and widens ``Geometry.Tolerance`` for the
-``setPeriodic`` calls (see :func:`.common.match_periodic_surfaces`), and
+``setPeriodic`` calls (see :func:`.gmsh_tools.match_periodic_surfaces`), and
 after meshing every slave node is snapped exactly onto its translated
-master (:func:`.common.snap_periodic_nodes`, moves ~1e-5).
+master (:func:`.gmsh_tools.snap_periodic_nodes`, moves ~1e-5).
 """
 
 from __future__ import annotations
@@ -32,23 +32,19 @@ from pathlib import Path
 
 import numpy as np
 
-from .common import (
-    BodyMesh,
+from .base import BodyMesh, require, require_positive, validate_sizes
+from .cache import cached_build
+from .gmsh_tools import (
     add_distance_threshold,
-    cached_build,
     generate_and_optimize,
     gmsh_session,
-    load_msh,
     match_periodic_surfaces,
-    mesh_stats,
-    require,
-    require_positive,
     set_common_mesh_options,
     snap_periodic_nodes,
     surfaces_on_plane,
     tet_quality,
-    validate_sizes,
 )
+from .loaders import load_msh, mesh_stats
 
 logger = logging.getLogger(__name__)
 
@@ -265,7 +261,7 @@ def helix_mesh(
         Size increase per unit distance from the filament surface
         (dimensionless): ``h = min(h_far, h_body + growth * d)``.
     cache_dir : path, optional
-        Mesh cache directory (see :func:`.common.default_cache_dir`).
+        Mesh cache directory (see :func:`.cache.default_cache_dir`).
     refresh : bool
         Rebuild even if cached.
     shift : float

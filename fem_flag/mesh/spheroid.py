@@ -27,23 +27,19 @@ import time
 from collections.abc import Sequence
 from pathlib import Path
 
-from .common import (
-    BodyMesh,
+from .base import BodyMesh, require, require_positive, validate_sizes
+from .cache import cached_build
+from .gmsh_tools import (
     add_distance_threshold,
-    cached_build,
     generate_and_optimize,
     gmsh_session,
-    load_msh,
     match_periodic_surfaces,
-    mesh_stats,
-    require,
-    require_positive,
     set_common_mesh_options,
     snap_periodic_nodes,
     surfaces_on_plane,
     tet_quality,
-    validate_sizes,
 )
+from .loaders import load_msh, mesh_stats
 
 logger = logging.getLogger(__name__)
 
@@ -242,7 +238,7 @@ def spheroid_mesh(
         Size increase per unit distance from the body surface
         (dimensionless): ``h = min(h_far, h_body + growth * d)``.
     cache_dir : path, optional
-        Mesh cache directory (see :func:`.common.default_cache_dir`).
+        Mesh cache directory (see :func:`.cache.default_cache_dir`).
     refresh : bool
         Rebuild even if cached.
 

@@ -1,17 +1,13 @@
-"""Shared machinery for the gmsh-based mesh builders.
-
-This module contains everything the individual builders (:mod:`.helix`,
-:mod:`.spheroid`) have in common:
+"""The gmsh steps the 3-D builders (:mod:`.helix`, :mod:`.spheroid`) share.
 
 * :func:`gmsh_session` -- a context manager owning a gmsh model;
+* :func:`set_common_mesh_options` -- the meshing options of all builders;
 * :func:`add_distance_threshold` -- the ``Distance`` + ``Threshold`` size field
   ``h(d) = min(h_far, h_body + growth * d)``;
-* :func:`cached_build` -- the hash-keyed on-disk cache (``.msh`` + ``.json``);
-* :func:`load_msh` -- conversion of a gmsh ``.msh`` file into a
-  :class:`skfem.MeshTet` with named subdomains and boundaries;
-* :func:`periodic_node_pairs` -- matching of the nodes of the two x faces of a
-  periodic mesh;
-* :class:`BodyMesh` -- the result object returned by all builders.
+* :func:`surfaces_on_plane`, :func:`match_periodic_surfaces` -- finding the
+  faces of the box and pairing the two x faces for a periodic mesh;
+* :func:`generate_and_optimize`, :func:`snap_periodic_nodes`,
+  :func:`tet_quality` -- meshing, exact periodicity of the nodes, quality.
 
 All lengths are in units of ``1/k`` (the inverse helix wavenumber), i.e. the
 same units as the scene parameters.
@@ -28,10 +24,6 @@ from typing import Any
 
 import numpy as np
 
-from .base import BodyMesh, require, require_positive, validate_sizes  # noqa: F401
-from .cache import cache_key, cached_build, default_cache_dir  # noqa: F401
-from .loaders import load_msh, mesh_stats, periodic_node_pairs, tet_volumes  # noqa: F401
-
 logger = logging.getLogger(__name__)
 
 #: Padding (length units) used for bounding-box entity queries.  OCC bounding
@@ -40,10 +32,6 @@ logger = logging.getLogger(__name__)
 BBOX_PAD = 1e-3
 
 
-
-# --------------------------------------------------------------------------
-# gmsh session
-# --------------------------------------------------------------------------
 @contextlib.contextmanager
 def gmsh_session(name: str, threads: int | None = None) -> Iterator[Any]:
     """Context manager giving a fresh gmsh model.
