@@ -17,7 +17,12 @@ periodic_node_pairs
 load_msh, default_cache_dir, tet_volumes
     Helpers.
 
-Meshes are cached by parameter hash (see :func:`default_cache_dir`).
+Modules, one job each: :mod:`.helix`, :mod:`.spheroid`, :mod:`.sheet` and
+:mod:`.channel` (the 2-D cylinder channel, ``cylinder_channel_mesh``) build
+meshes; :mod:`.base` holds :class:`BodyMesh` and the input checks,
+:mod:`.gmsh_tools` the gmsh steps the 3-D builders share, :mod:`.cache` the
+hash-keyed mesh cache (see :func:`default_cache_dir`), :mod:`.loaders` the
+``.msh`` readers and the measures of a loaded mesh.
 """
 
 from .base import BodyMesh
