@@ -17,16 +17,17 @@ periodic_node_pairs
 load_msh, default_cache_dir, tet_volumes
     Helpers.
 
-Meshes are cached by parameter hash (see :func:`default_cache_dir`).
+Modules, one job each: :mod:`.helix`, :mod:`.spheroid`, :mod:`.sheet` and
+:mod:`.channel` (the 2-D cylinder channel, ``cylinder_channel_mesh``) build
+meshes; :mod:`.base` holds :class:`BodyMesh` and the input checks,
+:mod:`.gmsh_tools` the gmsh steps the 3-D builders share, :mod:`.cache` the
+hash-keyed mesh cache (see :func:`default_cache_dir`), :mod:`.loaders` the
+``.msh`` readers and the measures of a loaded mesh.
 """
 
-from .common import (
-    BodyMesh,
-    default_cache_dir,
-    load_msh,
-    periodic_node_pairs,
-    tet_volumes,
-)
+from .base import BodyMesh
+from .cache import default_cache_dir
+from .loaders import load_msh, periodic_node_pairs, tet_volumes
 from .helix import helix_mesh, helix_volume
 from .sheet import sheet_mesh
 from .spheroid import spheroid_mesh, spheroid_volume
