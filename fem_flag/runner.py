@@ -18,6 +18,7 @@ from .io.checkpoint import read_checkpoint, restore_generator
 from .io.results import vertex_fields, write_json, write_structure, write_vtu
 from .io.writers import BreakdownWriter, CheckpointWriter
 from .models import CoupledResult, simulate
+from .models.dumbbells import OnStep
 from .operations import Operation
 from .scene import Scene, load_scene
 
@@ -75,8 +76,6 @@ def simulate_coupled(setup, params, progress: bool = True, checkpoint=None, rest
     ------
     PolymerBlowUp with the step index and reason; the last good checkpoint is named in it.
     """
-    from .models.dumbbells import OnStep
-
     ck = None
     if restart is not None:
         ck = read_checkpoint(restart)

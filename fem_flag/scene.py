@@ -1,7 +1,9 @@
 """Scenes: the TOML description of one run, validated before any work.
 
 A scene declares its geometry, mesh, flow and polymer model (and later time
-stepping and outputs); the runner builds only what it declares (DESIGN §7).
+stepping and outputs); the driver builds only what it declares: a Newtonian scene is one
+factorisation and a few solves, no time loop; an Oldroyd-B scene adds a stress field; a dumbbell
+scene adds particles.
 Bad input raises :class:`SceneError` whose message is one line naming the key
 and what is allowed.
 

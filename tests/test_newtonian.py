@@ -149,7 +149,8 @@ def test_default_scene_converged_under_refinement(cache):
 
 @pytest.mark.slow
 def test_box_size_effect_with_walls_and_zero_gradient(cache):
-    # DESIGN §3: U and the force-free torque change < 1 % between box sizes 10
+    # Zero-gradient sides make the helix force-free by construction, so U and the force-free
+    # torque depend weakly on the box: they change < 1 % between box sizes 10
     # and 20 with zero-gradient sides; with walls the drag coefficient a grows
     # with the box (Stokes paradox of a periodic filament).
     z10 = run(helix_scene(lateral=10.0), cache_dir=cache).observables

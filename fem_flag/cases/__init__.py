@@ -7,6 +7,8 @@ one line in :data:`CASES`.
 
 from __future__ import annotations
 
+import time
+
 from .base import Case, NewtonianSolution, OldroydPlan, lateral_facets
 from .couette import couette_setup
 from .helix import HelixCase, helix_candidates
@@ -25,8 +27,6 @@ def coupled_setup(scene, body_mesh=None, cache_dir=None, solver_kind: str | None
                   region_radius: float | None = None):
     """The dumbbell engine's set-up of a helix or spheroid scene: mesh (or reuse ``body_mesh``),
     assemble, factor, locate and the Newtonian reference (for studies, tests and benchmarks)."""
-    import time
-
     case = case_for(scene)
     t0 = time.perf_counter()
     bm = case.build_mesh(scene, cache_dir=cache_dir) if body_mesh is None else body_mesh

@@ -26,7 +26,11 @@ import time
 
 import numpy as np
 
-from fem_flag.fem.observables import body_force_and_torque, boundary_mean, boundary_weights
+from fem_flag.fem.observables import (
+    body_force_and_torque,
+    boundary_mean,
+    boundary_weights,
+)
 from fem_flag.fem.points import bounce_helix, reflect_lateral
 from fem_flag.fem.solvers import make_solver
 from fem_flag.mesh import helix_mesh

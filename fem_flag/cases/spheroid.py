@@ -30,7 +30,16 @@ from fem_flag.mesh import spheroid_mesh
 from fem_flag.polymer.dumbbells import equilibrium_sample
 from fem_flag.polymer.engine import CoupledSetup
 
-from .base import Case, OldroydPlan, body_observers, cylinder_sampler, locator, respond, section_view, setup_info
+from .base import (
+    Case,
+    OldroydPlan,
+    body_observers,
+    cylinder_sampler,
+    locator,
+    respond,
+    section_view,
+    setup_info,
+)
 from .helix import rotating_oldroyd
 
 logger = logging.getLogger(__name__)
