@@ -108,6 +108,21 @@ def hookean_extension_startup(t, wi) -> dict:
     return {"eta_e": (axx - ayy) / wi, "a_xx": axx, "a_yy": ayy}
 
 
+def velocity_gradient(flow: str, wi: float) -> np.ndarray:
+    """κ = (∇v)ᵀ (κ_ij = ∂v_i/∂x_j) in units of 1/λ_H.
+
+    shear: v = γ̇ y x̂, Wi = λ_H γ̇ → κ_xy = Wi. extension (uniaxial): v = ε̇ (x, −y/2, −z/2), Wi = λ_H ε̇.
+    """
+    k = np.zeros((3, 3))
+    if flow == "shear":
+        k[0, 1] = wi
+    elif flow == "extension":
+        k[0, 0], k[1, 1], k[2, 2] = wi, -0.5 * wi, -0.5 * wi
+    else:
+        raise ValueError(f"flow must be 'shear' or 'extension', got {flow!r}")
+    return k
+
+
 def hookean_em_stationary_conformation(kappa: np.ndarray, dt: float) -> np.ndarray:
     """Stationary ⟨QQ⟩ of the Euler–Maruyama chain Q' = (δ + (κ − ½δ)dt)Q + √dt ξ (discrete Lyapunov).
     Raises ValueError if the chain is unstable (spectral radius of P ≥ 1)."""
@@ -119,8 +134,6 @@ def hookean_em_stationary_conformation(kappa: np.ndarray, dt: float) -> np.ndarr
 
 def hookean_em_material_functions(flow: str, wi: float, dt: float) -> dict:
     """Material functions of the *discrete* EM chain (exact EM steady state incl. its O(dt) bias)."""
-    from fem_flag.polymer.dumbbells import velocity_gradient
-
     A = hookean_em_stationary_conformation(velocity_gradient(flow, wi), dt)
     out = material_functions_from_tau(A - np.eye(3), flow, wi)
     out["q2"] = float(np.trace(A))

@@ -33,6 +33,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.linalg
 
+from fem_flag.analytic.rheology import velocity_gradient  # noqa: F401 (part of this module's API)
 from fem_flag.kernels import dumbbells as K
 
 __all__ = [
@@ -119,21 +120,6 @@ class DumbbellState:
     @property
     def n(self) -> int:
         return self.Q.shape[0]
-
-
-def velocity_gradient(flow: str, wi: float) -> np.ndarray:
-    """κ = (∇v)ᵀ (κ_ij = ∂v_i/∂x_j) in units of 1/λ_H.
-
-    shear: v = γ̇ y x̂, Wi = λ_H γ̇ → κ_xy = Wi. extension (uniaxial): v = ε̇ (x, −y/2, −z/2), Wi = λ_H ε̇.
-    """
-    k = np.zeros((3, 3))
-    if flow == "shear":
-        k[0, 1] = wi
-    elif flow == "extension":
-        k[0, 0], k[1, 1], k[2, 2] = wi, -0.5 * wi, -0.5 * wi
-    else:
-        raise ValueError(f"flow must be 'shear' or 'extension', got {flow!r}")
-    return k
 
 
 def _random_directions(n: int, rng: np.random.Generator) -> np.ndarray:
