@@ -1,14 +1,15 @@
 """Linear solvers for the Taylor–Hood saddle-point system.
 
-Three strategies (DESIGN §4), each factored or set up once per operator and
-reused for every later right-hand side:
+Three strategies, each factored or set up once per operator and reused for
+every later right-hand side (the operator of :mod:`fem_flag.fem.stokes` is
+constant in time, so one set-up serves a whole run):
 
 ``direct``
     The whole saddle matrix factored by MKL PARDISO (pypardiso) or, where MKL
     is missing, SuperLU (scipy).
 ``schur-cg``
     The scalar SPD velocity block ``A = K + M_B/ε`` factored once (it serves
-    all three components); conjugate gradients on the pressure Schur
+    every velocity component); conjugate gradients on the pressure Schur
     complement ``S = Σ_i B_i A⁻¹ B_iᵀ``, preconditioned by
     ``M_p⁻¹ + S_D⁻¹``: the pressure-mass diagonal (S ≈ M_p/η in the fluid) plus
     the factored ``S_D = Σ_i B_i diag(A)⁻¹ B_iᵀ``, which carries the 1/ε scale of
@@ -154,19 +155,19 @@ class SchurCGSolver(Solver):
         return self._A.solve(f)
 
     def solve(self, rhs, x0=None):
-        nf, npr = self.problem.n_free, self.problem.n_pressure
-        f = rhs[: 3 * nf].reshape(3, nf).T  # (nf, 3): three right-hand sides at once
+        nf, npr, d = self.problem.n_free, self.problem.n_pressure, self.problem.dim
+        f = rhs[: d * nf].reshape(d, nf).T  # (nf, d): one right-hand side per component at once
         Af = self._ainv(f)
-        g = -sum(self._B[i] @ Af[:, i] for i in range(3))
+        g = -sum(self._B[i] @ Af[:, i] for i in range(d))
 
         def S(p):
-            w = np.column_stack([self._B[i].T @ p for i in range(3)])
+            w = np.column_stack([self._B[i].T @ p for i in range(d)])
             Aw = self._ainv(w)
-            return sum(self._B[i] @ Aw[:, i] for i in range(3))
+            return sum(self._B[i] @ Aw[:, i] for i in range(d))
 
         op = spla.LinearOperator((npr, npr), matvec=S, dtype=float)
         M = spla.LinearOperator((npr, npr), matvec=lambda r: r / self._mp + self._SD.solve(r), dtype=float)
-        p0 = None if x0 is None else x0[3 * nf :]
+        p0 = None if x0 is None else x0[d * nf :]
         its = [0]
 
         def count(_):
@@ -175,7 +176,7 @@ class SchurCGSolver(Solver):
         p, status = spla.cg(op, g, x0=p0, rtol=self.rtol, maxiter=self.maxiter, M=M, callback=count)
         if status != 0:
             raise RuntimeError(f"schur-cg did not converge in {self.maxiter} iterations")
-        w = np.column_stack([self._B[i].T @ p for i in range(3)])
+        w = np.column_stack([self._B[i].T @ p for i in range(d)])
         u = Af + self._ainv(w)
         self.info["iterations"] = its[0]
         return np.concatenate([u.T.ravel(), p])
@@ -197,17 +198,17 @@ class MinresSolver(Solver):
         self.info.update(backend="pyamg", factor_seconds=time.perf_counter() - t0)
 
     def solve(self, rhs, x0=None):
-        nf, npr = self.problem.n_free, self.problem.n_pressure
+        nf, npr, d = self.problem.n_free, self.problem.n_pressure, self.problem.dim
         amg, mp = self._amg, self._mp
 
         def prec(r):
             out = np.empty_like(r)
-            for i in range(3):
+            for i in range(d):
                 out[i * nf : (i + 1) * nf] = amg.solve(r[i * nf : (i + 1) * nf], maxiter=1, cycle="V", tol=1e-30)
-            out[3 * nf :] = r[3 * nf :] / mp
+            out[d * nf :] = r[d * nf :] / mp
             return out
 
-        n = 3 * nf + npr
+        n = d * nf + npr
         M = spla.LinearOperator((n, n), matvec=prec, dtype=float)
         its = [0]
 

@@ -1,56 +1,189 @@
-"""Taylor–Hood (P2/P1) Stokes operator with the rigid-body penalty (DLM) term.
+"""Taylor–Hood (P2/P1) Stokes operator with the rigid-body penalty (DLM) term, 2-D and 3-D.
 
-Weak form (viscosity η_s = 1, units of DESIGN §1), for all test pairs (v, q):
+Weak form (units: length 1/k, time 1/ω, viscosity η_s = 1), for all test pairs (v, q):
 
     ∫ ∇u : ∇v − ∫ p ∇·v + (1/ε) ∫_B u·v = (1/ε) ∫_B u_B·v + ⟨f, v⟩,
     − ∫ q ∇·u = 0.
 
-The ∇u:∇v form makes the three velocity components decouple: the velocity
-block is one scalar P2 matrix ``K + M_B/ε`` used for every component (DESIGN §4),
-and its natural boundary condition is the paper's "zero-gradient" lateral
-condition ∂u/∂n − p n = 0.  Velocity unknowns are stored component-blocked,
-``[u_x, u_y, u_z]``, each a scalar P2 vector in scikit-fem's numbering.
+The ∇u:∇v form makes the velocity components decouple: the velocity block is
+one scalar P2 matrix ``K + M_B/ε`` used for every component (so the Schur-CG
+solver of :mod:`fem_flag.fem.solvers` factors one scalar block), and its
+natural boundary condition is the paper's "zero-gradient" lateral condition
+∂u/∂n − p n = 0.  Velocity unknowns are stored component-blocked,
+``[u_x, u_y(, u_z)]``, each a scalar P2 vector in scikit-fem's numbering.
 
 Periodicity in x merges face dofs (``fem.periodic``); no-slip boundaries are
 removed from the unknowns; when no boundary is natural the pressure is fixed
-by pinning one pressure unknown to zero.
+by pinning one pressure unknown to zero (``fem.bcs``).
+
+Layers: :func:`assemble_blocks` builds the bases, the full-mesh blocks
+(stiffness, body mass, divergence) and the periodic merges for triangles and
+tetrahedra; :func:`saddle_matrix` puts reduced blocks into the saddle matrix
+``[[A, −Bᵀ], [−B, 0]]`` and :func:`eliminate` removes fixed unknowns from it.
+The Newtonian core (:func:`assemble_stokes`, :class:`StokesProblem`) and the
+Oldroyd-B solver (:mod:`fem_flag.polymer.oldroyd`) are both built on them.
 """
 
 from __future__ import annotations
 
 import logging
+import time
 from dataclasses import dataclass, field
 
 import numpy as np
 import scipy.sparse as sp
-from skfem import Basis, BilinearForm, ElementTetP1, ElementTetP2, asm
-from skfem.helpers import dot, grad
+from skfem import Basis, ElementTetP1, ElementTetP2, ElementTriP1, ElementTriP2, MeshTet, MeshTri, asm
 
+from .bcs import boundary_dofs, evaluate, natural_facets, representative_dofs
+from .forms import divergence, laplace, mass
 from .periodic import periodic_projection
 
 logger = logging.getLogger(__name__)
+
+__all__ = [
+    "PENALTY_INTORDER",
+    "StokesProblem",
+    "TaylorHoodBlocks",
+    "assemble_blocks",
+    "assemble_stokes",
+    "eliminate",
+    "laplace",
+    "mass",
+    "saddle_matrix",
+    "taylor_hood_elements",
+]
 
 #: Quadrature order of the penalty mass on the body: a P2×P2 product is order 4
 #: (order 2 leaves a visible slip on the body).
 PENALTY_INTORDER = 4
 
 
-@BilinearForm
-def laplace(u, v, w):
-    return dot(grad(u), grad(v))
+def _divergence_form(i: int):
+    """∫ ∂_i u q (kept for callers of the former name; :func:`fem_flag.fem.forms.divergence`)."""
+    return divergence(i)
 
 
-@BilinearForm
-def mass(u, v, w):
-    return u * v
+def taylor_hood_elements(mesh, stress_degree: int | None = None) -> tuple:
+    """Elements (P2 velocity, P1 pressure[, P``stress_degree`` stress]) of a linear simplex mesh.
+
+    Raises
+    ------
+    TypeError
+        When the mesh is neither a linear ``MeshTri`` nor ``MeshTet``.
+    """
+    if isinstance(mesh, MeshTri):
+        P1, P2 = ElementTriP1, ElementTriP2
+    elif isinstance(mesh, MeshTet):
+        P1, P2 = ElementTetP1, ElementTetP2
+    else:
+        raise TypeError(f"mesh must be a linear MeshTri or MeshTet, got {type(mesh).__name__}")
+    if stress_degree is None:
+        return P2(), P1()
+    return P2(), P1(), (P1() if stress_degree == 1 else P2())
 
 
-def _divergence_form(i: int) -> BilinearForm:
-    @BilinearForm
-    def d_i(u, q, w):
-        return u.grad[i] * q
+@dataclass
+class TaylorHoodBlocks:
+    """Bases, full-mesh blocks and periodic merges of a Taylor–Hood problem.
 
-    return d_i
+    Attributes
+    ----------
+    ubasis, pbasis : skfem.Basis
+        Scalar P2 (velocity component) and P1 (pressure) bases, quadrature
+        order :data:`PENALTY_INTORDER`.
+    K : sparse (n_u, n_u)
+        ∫ ∇φ·∇ψ (full mesh, no viscosity factor).
+    M_body : sparse (n_u, n_u)
+        ∫_B φ ψ on the body cells (zero without a body).
+    body_basis : skfem.Basis or None
+        P2 basis restricted to the body cells.
+    D : list of sparse (n_p, n_u)
+        ∫ q ∂_i φ, i < dim (full mesh).
+    Pu, Pp : sparse
+        Periodic merge matrices (full -> reduced) of the P2 and P1 dofs.
+    body_cells : int array
+        Elements of the rigid body.
+    """
+
+    mesh: object
+    ubasis: Basis
+    pbasis: Basis
+    K: sp.csr_matrix
+    M_body: sp.csr_matrix
+    body_basis: Basis | None
+    D: list
+    Pu: sp.csr_matrix
+    Pp: sp.csr_matrix
+    body_cells: np.ndarray
+
+
+def assemble_blocks(
+    mesh,
+    body_cells: np.ndarray | None = None,
+    period: float | None = None,
+    intorder: int = PENALTY_INTORDER,
+) -> TaylorHoodBlocks:
+    """Assemble the Taylor–Hood blocks of a triangle or tetrahedron mesh.
+
+    Parameters
+    ----------
+    mesh : skfem.MeshTri or skfem.MeshTet
+        Linear simplex mesh (lengths 1/k); with ``period`` its x faces must match.
+    body_cells : int array, optional
+        Elements of the rigid body subdomain (none: ``M_body`` is zero).
+    period : float, optional
+        x period (1/k) or ``None`` for open x ends.
+    intorder : int
+        Quadrature order of every block.
+    """
+    eu, ep = taylor_hood_elements(mesh)
+    ubasis = Basis(mesh, eu, intorder=intorder)
+    pbasis = ubasis.with_element(ep)
+    K = asm(laplace, ubasis).tocsr()
+    body_cells = np.zeros(0, np.int64) if body_cells is None else np.asarray(body_cells, dtype=np.int64)
+    body_basis = None
+    if body_cells.size:
+        body_basis = Basis(mesh, eu, elements=body_cells, intorder=intorder)
+        M_body = asm(mass, body_basis).tocsr()
+    else:  # no body: a plain Stokes problem (used by the manufactured-solution tests)
+        M_body = sp.csr_matrix(K.shape)
+    D = [asm(divergence(i), ubasis, pbasis).tocsr() for i in range(mesh.dim())]
+    Pu = periodic_projection(ubasis.doflocs, period)
+    Pp = periodic_projection(pbasis.doflocs, period)
+    return TaylorHoodBlocks(mesh=mesh, ubasis=ubasis, pbasis=pbasis, K=K, M_body=M_body, body_basis=body_basis,
+                            D=D, Pu=Pu, Pp=Pp, body_cells=body_cells)
+
+
+def saddle_matrix(A: sp.spmatrix, B: list) -> sp.csr_matrix:
+    """Saddle matrix ``[[A, 0, −B_0ᵀ], [0, A, −B_1ᵀ], [−B_0, −B_1, 0]]`` (one A per component).
+
+    Parameters
+    ----------
+    A : sparse (n, n)
+        Scalar velocity block, the same for every component.
+    B : list of sparse (m, n)
+        Divergence blocks ∫ q ∂_i φ, one per velocity component.
+    """
+    dim = len(B)
+    blocks = [[A if i == j else None for j in range(dim)] + [-B[i].T] for i in range(dim)]
+    blocks.append([-B[i] for i in range(dim)] + [None])
+    return sp.bmat(blocks, format="csr")
+
+
+def eliminate(S: sp.csr_matrix, fixed_mask: np.ndarray) -> tuple:
+    """Remove fixed unknowns from a system matrix.
+
+    Returns
+    -------
+    free, fixed : int arrays
+        Indices of the free and fixed unknowns.
+    S_ff, S_fc : sparse csr
+        Free-free block (the operator to factor) and free-fixed block (the
+        lifting of prescribed values: rhs = b[free] − S_fc x[fixed]).
+    """
+    fixed = np.flatnonzero(fixed_mask)
+    free = np.flatnonzero(~fixed_mask)
+    return free, fixed, S[free][:, free].tocsr(), S[free][:, fixed].tocsr()
 
 
 @dataclass
@@ -73,6 +206,8 @@ class StokesProblem:
         Reduced pressure dofs that are unknowns.
     penalty : float
         ε of the body term (dimensionless, time 1/ω).
+    dim : int
+        Space dimension (number of velocity components).
     """
 
     mesh: object
@@ -88,6 +223,7 @@ class StokesProblem:
     penalty: float
     body_cells: np.ndarray
     timings: dict = field(default_factory=dict)
+    dim: int = 3
     _cache: dict = field(default_factory=dict, repr=False)
 
     @property
@@ -112,7 +248,7 @@ class StokesProblem:
 
     @property
     def n_unknowns(self) -> int:
-        return 3 * self.n_free + self.n_pressure
+        return self.dim * self.n_free + self.n_pressure
 
     # --- reduced blocks ----------------------------------------------------
     def velocity_block(self) -> sp.csr_matrix:
@@ -129,17 +265,8 @@ class StokesProblem:
         return out
 
     def saddle_matrix(self) -> sp.csr_matrix:
-        """Full symmetric saddle-point matrix in the order [u_x, u_y, u_z, p]."""
-        A = self.velocity_block()
-        B = self.divergence_blocks()
-        Z = None
-        blocks = [
-            [A, Z, Z, -B[0].T],
-            [Z, A, Z, -B[1].T],
-            [Z, Z, A, -B[2].T],
-            [-B[0], -B[1], -B[2], None],
-        ]
-        return sp.bmat(blocks, format="csr")
+        """Full symmetric saddle-point matrix in the order [u_x, u_y, u_z, p] (:func:`saddle_matrix`)."""
+        return saddle_matrix(self.velocity_block(), self.divergence_blocks())
 
     def pressure_mass_diagonal(self) -> np.ndarray:
         """Diagonal of the P1 pressure mass matrix on the pressure unknowns."""
@@ -169,7 +296,7 @@ class StokesProblem:
             values.  It is lifted into the right-hand side; :meth:`expand`
             needs the same value.
         """
-        f = np.zeros((3, self.n_u))
+        f = np.zeros((self.dim, self.n_u))
         if body_velocity is not None:
             f += (self.M_body @ body_velocity.T).T / self.penalty
         if load is not None:
@@ -179,19 +306,15 @@ class StokesProblem:
         if wall_velocity is not None and self.fixed.size:
             A, B = self._lifting_blocks()
             w = self.wall_values(wall_velocity)
-            for i in range(3):
+            for i in range(self.dim):
                 fr[i] -= A @ w[i]
                 g += B[i] @ w[i]
         return np.concatenate([fr.ravel(), g])
 
     def wall_values(self, wall_velocity) -> np.ndarray:
-        """(3, n_fixed) wall velocities at the reduced wall dofs."""
-        fixed = self.fixed
-        if callable(wall_velocity):
-            csc = self.Pu.tocsc()
-            rep = csc.indices[csc.indptr[fixed]]  # one full dof per reduced wall dof
-            return np.asarray(wall_velocity(self.ubasis.doflocs[:, rep]), float).reshape(3, fixed.size)
-        return np.repeat(np.asarray(wall_velocity, float).reshape(3, 1), fixed.size, axis=1)
+        """(dim, n_fixed) wall velocities at the reduced wall dofs (ω/k)."""
+        rep = representative_dofs(self.Pu)[self.fixed]  # one full dof per reduced wall dof
+        return evaluate(wall_velocity, self.ubasis.doflocs[:, rep], self.dim)
 
     def _lifting_blocks(self):
         """Velocity-block columns and divergence columns of the wall dofs (cached)."""
@@ -205,12 +328,12 @@ class StokesProblem:
     def expand(self, x: np.ndarray, wall_velocity: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
         """Map a reduced solution to full fields ``u`` (3, n_u) and ``p`` (n_p,)."""
         nf = self.n_free
-        ured = np.zeros((3, self.Pu.shape[1]))
+        ured = np.zeros((self.dim, self.Pu.shape[1]))
         if wall_velocity is not None:
             ured[:, self.fixed] = self.wall_values(wall_velocity)
-        ured[:, self.free] = x[: 3 * nf].reshape(3, nf)
+        ured[:, self.free] = x[: self.dim * nf].reshape(self.dim, nf)
         pred = np.zeros(self.Pp.shape[1])
-        pred[self.pfree] = x[3 * nf :]
+        pred[self.pfree] = x[self.dim * nf :]
         return (self.Pu @ ured.T).T, self.Pp @ pred
 
     def rigid_velocity(self, U: float = 0.0, omega: float = 0.0) -> np.ndarray:
@@ -230,8 +353,8 @@ def assemble_stokes(
 
     Parameters
     ----------
-    mesh : skfem.MeshTet
-        Tetrahedral mesh; if ``period`` is given its x faces must match.
+    mesh : skfem.MeshTet (or MeshTri)
+        Simplex mesh (lengths 1/k); if ``period`` is given its x faces must match.
     body_cells : int array
         Elements of the rigid body subdomain.
     penalty : float
@@ -242,67 +365,43 @@ def assemble_stokes(
         Facets where u = 0 (walls at rest).  All other outer boundaries are
         natural (zero-gradient).
     """
-    import time
-
     if penalty <= 0:
         raise ValueError(f"penalty must be > 0, got {penalty}")
     t0 = time.perf_counter()
-    ubasis = Basis(mesh, ElementTetP2(), intorder=PENALTY_INTORDER)
-    pbasis = ubasis.with_element(ElementTetP1())
-    K = asm(laplace, ubasis).tocsr()
-    body_cells = np.asarray(body_cells, dtype=np.int64)
-    if body_cells.size:
-        body_basis = Basis(mesh, ElementTetP2(), elements=body_cells, intorder=PENALTY_INTORDER)
-        M_body = asm(mass, body_basis).tocsr()
-    else:  # no body: a plain Stokes problem (used by the manufactured-solution tests)
-        M_body = sp.csr_matrix(K.shape)
-    D = [asm(_divergence_form(i), ubasis, pbasis).tocsr() for i in range(3)]
+    th = assemble_blocks(mesh, body_cells=body_cells, period=period)
     t1 = time.perf_counter()
 
-    Pu = periodic_projection(ubasis.doflocs, period)
-    Pp = periodic_projection(pbasis.doflocs, period)
-
     # no-slip dofs, in the reduced numbering
-    nred = Pu.shape[1]
-    fixed = np.zeros(nred, dtype=bool)
-    if no_slip_facets is not None and len(no_slip_facets):
-        full = ubasis.get_dofs(facets=np.asarray(no_slip_facets)).all()
-        fixed[Pu[full].indices] = True
+    walls = np.zeros(0, np.int64) if no_slip_facets is None else np.asarray(no_slip_facets)
+    fixed = np.zeros(th.Pu.shape[1], dtype=bool)
+    if walls.size:
+        fixed[boundary_dofs(th.ubasis, th.Pu, walls)] = True
     free = np.flatnonzero(~fixed)
-
-    all_boundary = mesh.boundary_facets()
-    n_natural = all_boundary.size - (0 if no_slip_facets is None else np.unique(no_slip_facets).size)
-    if period is not None:
-        # the two periodic faces are not natural boundaries
-        x = mesh.p[0, mesh.facets[:, all_boundary]]
-        on_x_face = np.all(np.abs(x - mesh.p[0].min()) < 1e-6 * period, axis=0) | np.all(
-            np.abs(x - mesh.p[0].max()) < 1e-6 * period, axis=0
-        )
-        n_natural -= int(on_x_face.sum())
-    pfree = np.arange(Pp.shape[1])
-    if n_natural <= 0:
+    pfree = np.arange(th.Pp.shape[1])
+    if natural_facets(mesh, walls, period).size == 0:
         pfree = pfree[1:]  # pressure defined up to a constant: pin one unknown
         logger.info("no natural boundary: pressure pinned at one node")
     t2 = time.perf_counter()
     prob = StokesProblem(
         mesh=mesh,
-        ubasis=ubasis,
-        pbasis=pbasis,
-        K=K,
-        M_body=M_body,
-        D=D,
-        Pu=Pu,
-        Pp=Pp,
+        ubasis=th.ubasis,
+        pbasis=th.pbasis,
+        K=th.K,
+        M_body=th.M_body,
+        D=th.D,
+        Pu=th.Pu,
+        Pp=th.Pp,
         free=free,
         pfree=pfree,
         penalty=float(penalty),
-        body_cells=body_cells,
+        body_cells=th.body_cells,
         timings={"assemble": t1 - t0, "reduce": t2 - t1},
+        dim=mesh.dim(),
     )
     logger.info(
         "Taylor–Hood: %d cells, %d velocity unknowns, %d pressure unknowns (assembly %.2f s)",
         mesh.t.shape[1],
-        3 * prob.n_free,
+        prob.dim * prob.n_free,
         prob.n_pressure,
         t1 - t0,
     )
