@@ -18,65 +18,133 @@ Checks: the observed order is that of the scheme within ±0.5 (1 for the log for
 stress form once the start-up step's first-order error is small), and at the finest dt the
 estimated error of N/N0 and U/U0 is below 1e-3 (the size of the BD error bars it is compared with);
 the step that reaches 1e-3 is printed (error ∝ dt^p from the finest pair).
+
+From a test or a notebook: ``main(**SMALL)`` runs the same cells on the coarse mesh with
+dt = 0.2, 0.1, 0.05 to t = 1 (about a minute).
 """
 
+# %% [markdown]
+# ## Parameters
+# Every knob of the study; `main(**overrides)` and the command line override them.
+# Times in 1/ω (ω the helix's angular velocity).
+
+# %%
 import argparse
 import json
 import math
+from types import SimpleNamespace
 
 import numpy as np
 
 from fem_flag import load_scene, run
 
-ap = argparse.ArgumentParser()
-ap.add_argument("--form", choices=["log", "stress"], default="log")
-ap.add_argument("--mesh", choices=["default", "coarse"], default="default")
-ap.add_argument("--de", type=float, default=1.0)
-ap.add_argument("--gamma", type=float, default=0.05)
-ap.add_argument("--dt", type=float, default=0.1, help="largest step; the others are dt/2, dt/4")
-ap.add_argument("--t-end", type=float, default=4.0)
-args = ap.parse_args()
+form = "log"  # "log": log-conformation form (first order); "stress": stress form (BDF2)
+mesh = "default"  # "default": the helix-newtonian scene's mesh; "coarse": r_f 0.2, box 6, h_body 0.1
+de = 1.0  # Deborah number De = λω [-]
+gamma = 0.05  # polymer viscosity ratio γ = η_p/η_s [-]
+dt = 0.1  # largest time step; the others are dt/2, dt/4 [1/ω]
+t_end = 4.0  # end of each run from rest [1/ω]
+cache_dir = None  # mesh cache directory; None: the package default
+full = True  # the settings the checks were written for (they also hold at SMALL, measured there)
 
-scene = load_scene("helix-newtonian")
-if args.mesh == "coarse":
-    scene = scene.with_updates(geometry={"filament_radius": 0.2, "lateral_size": 6.0},
-                               mesh={"h_body": 0.1, "h_far": 1.0})
+PARAMETERS = ("form", "mesh", "de", "gamma", "dt", "t_end", "cache_dir", "full")
+# small settings for a quick run (tests): coarse mesh, dt 0.2/0.1/0.05 to t = 1 (measured there: orders
+# 0.89 (N) and 0.84 (U), errors at the finest dt 6e-4 and 4e-4, so every check still applies)
+SMALL = {"mesh": "coarse", "dt": 0.2, "t_end": 1.0, "full": False}
 KEYS = ("N_over_N0", "U_over_U0")
 
-runs = []
-for k in range(3):
-    dt = args.dt / 2**k
-    sc = scene.with_updates(polymer={"model": "oldroyd-b", "De": args.de, "gamma": args.gamma,
-                                     "log_conformation": args.form == "log"},
-                            time={"dt": dt, "t_end": args.t_end})
-    r = run(sc)
-    s = r.series
-    runs.append({"dt": dt, "t": np.asarray(s["t"]), **{q: np.asarray(s[q]) for q in KEYS},
-                 "seconds": r.timings["time_loop"], "min_eig": float(np.min(s["min_eigenvalue"]))})
-    print(f"dt = {dt:<7g} N/N0 = {s['N_over_N0'][-1]:.6f}  U/U0 = {s['U_over_U0'][-1]:.6f}  "
-          f"min eig {runs[-1]['min_eig']:.3f}  ({runs[-1]['seconds']:.0f} s)", flush=True)
 
-# Analysis: final values, transients on the coarse run's times, order, Richardson limit
-report = {"args": vars(args), "dt": [r["dt"] for r in runs]}
-for q in KEYS:
-    v = [r[q][-1] for r in runs]
-    d1, d2 = v[0] - v[1], v[1] - v[2]
-    p = math.log2(abs(d1 / d2)) if d2 != 0 and d1 != 0 else float("nan")
-    limit = v[2] - d2 / (2**p - 1) if np.isfinite(p) and p > 0 else float("nan")
-    err = [abs(x - limit) for x in v]
-    t0 = runs[0]["t"]
-    trans = [float(np.max(np.abs(np.interp(t0, r["t"], r[q]) - runs[0][q]))) for r in runs[1:]]
-    dt_1e3 = runs[2]["dt"] * (1e-3 / err[2]) ** (1 / p) if np.isfinite(p) and p > 0 and err[2] > 0 else float("nan")
-    report[q] = {"final": v, "observed_order": p, "limit": limit, "error": err,
-                 "max_transient_difference_to_dt": trans, "dt_for_1e-3": dt_1e3}
-    print(f"{q}: final {', '.join(f'{x:.6f}' for x in v)}; order {p:.2f}; dt→0 {limit:.6f}; "
-          f"errors {', '.join(f'{e:.1e}' for e in err)}; transient max |Δ| vs dt {trans[0]:.1e}, {trans[1]:.1e}; "
-          f"dt for 1e-3: {dt_1e3:.3g}")
-print(json.dumps(report, default=float))
+def settings(**overrides) -> SimpleNamespace:
+    """The Parameters above with ``overrides`` applied (an unknown name is an error)."""
+    unknown = set(overrides) - set(PARAMETERS)
+    if unknown:
+        raise TypeError(f"unknown parameters: {sorted(unknown)}")
+    return SimpleNamespace(**{**{k: globals()[k] for k in PARAMETERS}, **overrides})
 
-# Checks
-expected = 1.0 if args.form == "log" else 2.0
-for q in KEYS:
-    assert abs(report[q]["observed_order"] - expected) < 0.5, (q, report[q]["observed_order"])
-    assert report[q]["error"][2] < 1e-3, (q, report[q]["error"])
-print("checks passed")
+
+# %% [markdown]
+# ## Problem
+# The rotating helix in Oldroyd-B fluid from rest: N/N0 and U/U0 at t_end for three time steps.
+# Reference: the scheme's order (1 for the log form's Lie splitting, 2 for BDF2) and the
+# Richardson limit dt → 0, whose distance from the finest run must be below the BD error bars.
+
+# %%
+def scene(p: SimpleNamespace, step: float):
+    sc = load_scene("helix-newtonian")
+    if p.mesh == "coarse":
+        sc = sc.with_updates(geometry={"filament_radius": 0.2, "lateral_size": 6.0},
+                             mesh={"h_body": 0.1, "h_far": 1.0})
+    return sc.with_updates(polymer={"model": "oldroyd-b", "De": p.de, "gamma": p.gamma,
+                                    "log_conformation": p.form == "log"},
+                           time={"dt": step, "t_end": p.t_end})
+
+
+# %% [markdown]
+# ## Run
+# Three runs, then final values, transients on the coarse run's times, order, Richardson limit.
+
+# %%
+def run_study(p: SimpleNamespace) -> dict:
+    runs = []
+    for k in range(3):
+        step = p.dt / 2**k
+        r = run(scene(p, step), cache_dir=p.cache_dir)
+        s = r.series
+        runs.append({"dt": step, "t": np.asarray(s["t"]), **{q: np.asarray(s[q]) for q in KEYS},
+                     "seconds": r.timings["time_loop"], "min_eig": float(np.min(s["min_eigenvalue"]))})
+        print(f"dt = {step:<7g} N/N0 = {s['N_over_N0'][-1]:.6f}  U/U0 = {s['U_over_U0'][-1]:.6f}  "
+              f"min eig {runs[-1]['min_eig']:.3f}  ({runs[-1]['seconds']:.0f} s)", flush=True)
+
+    report = {"args": vars(p), "dt": [r["dt"] for r in runs]}
+    for q in KEYS:
+        v = [r[q][-1] for r in runs]
+        d1, d2 = v[0] - v[1], v[1] - v[2]
+        order = math.log2(abs(d1 / d2)) if d2 != 0 and d1 != 0 else float("nan")
+        limit = v[2] - d2 / (2**order - 1) if np.isfinite(order) and order > 0 else float("nan")
+        err = [abs(x - limit) for x in v]
+        t0 = runs[0]["t"]
+        trans = [float(np.max(np.abs(np.interp(t0, r["t"], r[q]) - runs[0][q]))) for r in runs[1:]]
+        dt_1e3 = (runs[2]["dt"] * (1e-3 / err[2]) ** (1 / order)
+                  if np.isfinite(order) and order > 0 and err[2] > 0 else float("nan"))
+        report[q] = {"final": v, "observed_order": order, "limit": limit, "error": err,
+                     "max_transient_difference_to_dt": trans, "dt_for_1e-3": dt_1e3}
+        print(f"{q}: final {', '.join(f'{x:.6f}' for x in v)}; order {order:.2f}; dt→0 {limit:.6f}; "
+              f"errors {', '.join(f'{e:.1e}' for e in err)}; transient max |Δ| vs dt {trans[0]:.1e}, {trans[1]:.1e}; "
+              f"dt for 1e-3: {dt_1e3:.3g}")
+    print(json.dumps(report, default=float))
+    return report
+
+
+# %% [markdown]
+# ## Checks
+
+# %%
+def checks(report: dict, p: SimpleNamespace) -> None:
+    expected = 1.0 if p.form == "log" else 2.0
+    for q in KEYS:
+        assert abs(report[q]["observed_order"] - expected) < 0.5, (q, report[q]["observed_order"])
+        assert report[q]["error"][2] < 1e-3, (q, report[q]["error"])
+    print("checks passed")
+
+
+def main(**overrides) -> dict:
+    """Run the study with the Parameters overridden; returns its report after the checks."""
+    p = settings(**overrides)
+    report = run_study(p)
+    checks(report, p)
+    return report
+
+
+def parse_args(argv=None) -> dict:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--form", choices=["log", "stress"], default=form)
+    ap.add_argument("--mesh", choices=["default", "coarse"], default=mesh)
+    ap.add_argument("--de", type=float, default=de)
+    ap.add_argument("--gamma", type=float, default=gamma)
+    ap.add_argument("--dt", type=float, default=dt, help="largest step; the others are dt/2, dt/4")
+    ap.add_argument("--t-end", type=float, default=t_end)
+    return vars(ap.parse_args(argv))
+
+
+if __name__ == "__main__":
+    main(**parse_args())
