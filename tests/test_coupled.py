@@ -93,15 +93,16 @@ def test_load_spreading_is_transpose_and_force_free(helix):
     st = eng.initial_state(rng)
     loc = eng.locate(st.rc, st.Q, st.cells)
     load = eng.load(st.Q, loc)
+    forces = eng.point_forces(st.Q)
     # the P2 basis is a partition of unity: Σ_d load = Σ point forces = 0 per dumbbell (±F);
     # tolerance: rounding of ~6e3 terms of size |c F| ~ 1e-3
-    scale = np.abs(eng._loads).sum()
+    scale = np.abs(forces).sum()
     assert np.all(np.abs(load.sum(axis=1)) < 1e-13 * scale)
     # ⟨load, u⟩ = Σ_p F_p · u(x_p) for a random field u (exact transpose, to rounding)
     u = rng.standard_normal((3, helix.problem.n_u))
     lhs = np.sum(load * u)
-    rhs = np.sum(eng._loads * helix.evaluator.evaluate(u, located=loc, basis_kind="P2"))
-    assert abs(lhs - rhs) < 1e-12 * np.abs(eng._loads).sum() * np.abs(u).max()
+    rhs = np.sum(forces * helix.evaluator.evaluate(u, located=loc, basis_kind="P2"))
+    assert abs(lhs - rhs) < 1e-12 * scale * np.abs(u).max()
     # net x-force on the fluid zero ⇒ force-free helix; weight as derived
     assert math.isclose(eng.wH, 3 * p.gamma * helix.volume / (p.De * p.Gd**2 * p.dumbbells), rel_tol=1e-15)
 
@@ -137,27 +138,34 @@ def test_control_variate_is_uncoupled_and_starts_as_the_polymer_part(helix):
     assert not np.array_equal(on.state["Q_eq"], on.state["Q"])
 
 
+@pytest.mark.parametrize("iterations", [1, 2, 3])
 @pytest.mark.parametrize("model", ["hookean", "fene"])
-def test_blocked_step_equals_the_whole_ensemble_step(helix, monkeypatch, model):
-    # The blocked step (iterations = 1) must reproduce the whole-ensemble step: same noise stream
-    # (consecutive block draws = one draw), element-wise kernels; only the load's summation order
-    # differs (block by block), so states agree to round-off amplified over 4 steps (1e-9).
-    import fem_flag.polymer.engine as C
+def test_step_does_not_depend_on_the_block_size(helix, monkeypatch, model, iterations):
+    # The step works in blocks of BLOCK dumbbells for any number of fixed-point iterations.  With
+    # blocks of 400 (4 blocks, the self-exclusion halves split inside a block) and with one block of
+    # all 1500 the noise stream is the same (consecutive block draws = one draw), the kernels are
+    # element-wise and the iterates of every block are corrected from the same re-solve; only the
+    # load's summation order differs (block partial sums), so states and observables agree to
+    # round-off amplified over 4 steps (measured < 1e-12; bound 1e-9) and the cells exactly.
+    import fem_flag.polymer.engine as E
 
-    monkeypatch.setattr(C, "BLOCK", 400)
-    p = _params(model=model, b=40.0 if model == "fene" else None, control_variate=True, dumbbells=1500)
+    p = _params(model=model, b=40.0 if model == "fene" else None, control_variate=True, dumbbells=1500,
+                iterations=iterations)
     out = []
-    for name in ("_step_blocked", "_step_full"):
+    for block in (400, E.BLOCK):
+        monkeypatch.setattr(E, "BLOCK", block)
         eng = CoupledEngine(helix, p)
         rng = np.random.Generator(np.random.PCG64(5))
         st = eng.initial_state(rng)
-        series = [getattr(eng, name)(st, rng) for _ in range(4)]
-        out.append((st, series))
-    (a, sa), (b, sb) = out
-    for k in ("rc", "Q", "Q_eq"):
+        series = [eng.step(st, rng) for _ in range(4)]
+        out.append((st, series, eng.diagnostics))
+    (a, sa, da), (b, sb, db) = out
+    for k in ("rc", "Q", "rc_eq", "Q_eq"):
         np.testing.assert_allclose(getattr(a, k), getattr(b, k), rtol=0, atol=1e-9)
-    assert np.array_equal(a.cells, b.cells)
+    assert np.array_equal(a.cells, b.cells) and np.array_equal(a.cells_eq, b.cells_eq)
+    assert da == db
     for oa, ob in zip(sa, sb):
+        assert oa.keys() == ob.keys()
         for k in oa:
             assert math.isclose(oa[k], ob[k], rel_tol=1e-9, abs_tol=1e-12), k
 

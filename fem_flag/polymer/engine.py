@@ -2,8 +2,8 @@ r"""Two-way coupling of Brownian-dynamics dumbbells to the finite-element Stokes
 
 Units and parameters
 --------------------
-Flow units: length 1/k, time 1/ω, η_s = 1 (DESIGN §1).  With De = λ_H ω, Gd = sqrt(3 k_BT/H)·k,
-γ = η_p/η_s and λ_H = ζ/4H:
+Flow units: length 1/k (the scene's length unit; the major semi-axis for a spheroid), time 1/ω,
+η_s = 1.  With De = λ_H ω, Gd = sqrt(3 k_BT/H)·k, γ = η_p/η_s and λ_H = ζ/4H:
 
     λ_H = De,   k_BT/H = Gd²/3 ≡ s²,   H/ζ = 1/(4 λ_H) = 1/(4 De),   k_BT/ζ = (k_BT/H)(H/ζ) = Gd²/(12 De).
 
@@ -38,8 +38,8 @@ isotropic −n_p k_BT δ part is a pressure.  In spring units the point force is
 w H s F̂(Q̂) =: c F̂.  Tested by :func:`couette_setup`: in homogeneous shear the wall shear force per
 area is 1 + γ (tests/test_coupled.py).
 
-Helix frame (DESIGN §2)
------------------------
+Helix frame
+-----------
 The mesh holds the helix fixed; the solver computes the held rotation u_B = x̂ × x (U = 0, ω = 1)
 with the polymer load.  With zero-gradient lateral boundaries the net x-force on the fluid is zero
 (polymer loads sum to zero per dumbbell), so the helix is force-free and U = −⟨u_x⟩_lateral.  In
@@ -52,14 +52,15 @@ Time step (order of operations in :meth:`CoupledEngine.step`)
 --------------------------------------------------------------
 1. beads from (rc, Q̂); locate (warm start from the previous step's cells).
 2. spring forces F̂(Q̂); weighted point loads ±c F̂ spread onto the P2 load vector (exact transpose
-   of evaluation), one load per half of the ensemble; one back-solve per half with the factored
+   of evaluation), one load per half of the ensemble, summed block by block (below); one back-solve per half with the factored
    operator, added to the base flow (body velocity, solved once): the whole flow u, and the
    field u_g each half is advected with (self-exclusion, below).
 3. observables at t_n from u: U = −⟨u_x⟩_lateral, torque N_x (drag D for a translating body; and
    the control-variate solve, below).
 4. u_g evaluated at each bead of half g → V̂0, v̄0 (+ frame drift α x̂ for the helix).
 5. ξ ~ N(0,1)^{N×6} from the run's numpy Generator, drawn block by block in dumbbell order (the
-   same stream as one draw; the only random numbers of a step, except fresh inflow connectors).
+   same stream as one draw; the only random numbers of a step, except fresh inflow connectors);
+   each block keeps its ξ for all of its correctors.
 6. predictor (explicit Euler–Maruyama): Q̂* = Q̂ + (V̂0 − ½F̂(Q̂))dτ + √dτ ξ_Q,
    rc* = rc + v̄0 dt + sqrt(k_BT/ζ dt) ξ_c.
 7. correctors (``n_corr = iterations`` for FENE, ``iterations − 1`` for Hookean): the j-th pass
@@ -77,6 +78,16 @@ Time step (order of operations in :meth:`CoupledEngine.step`)
    bounce is shortened to (1 − 1e−9)·sqrt(b) (counted in ``diagnostics['fene_clips']``).
 9. blow-up checks (NaN, connector ≥ half period, FENE overflow, bead outside the mesh) raise
    :class:`PolymerBlowUp`; t_{n+1} = (n+1) dt; checkpoint if due.
+
+Items 1–2 and 4–8 run over blocks of :data:`BLOCK` dumbbells (group by group, in dumbbell order),
+so the work arrays are those of one block.  With iterations = 1 each block goes through items 4–8
+(FENE: its one corrector uses u_g^n) before the next block is read.  With iterations > 1 every
+block is predicted first (items 4–6, and the FENE u_g^n corrector); each further corrector is then
+a pass over the blocks locating the latest iterate and spreading its loads, the back-solves of the
+summed loads, and a pass over the blocks applying the corrector; items 8–9 follow block by block.
+The blocks' noise, start-of-step velocities and iterates are kept between the passes.  The result
+does not depend on the number of numba threads; it depends on :data:`BLOCK` only through the
+summation order of the loads (round-off).
 
 Self-exclusion (``self_exclusion=True``, the default)
 ----------------------------------------------------
@@ -210,6 +221,25 @@ class CoupledState:
     rc_eq: np.ndarray | None = None
 
 
+@dataclass
+class _Block:
+    """Work of dumbbells a..b (group g) within one step: the block's noise ξ (m, 6), start-of-step
+    velocities V̂0, v̄0 (m, 3), start-of-step bead cells (2m,), the latest iterate (rc, Q̂) (m, 3)
+    and, during fixed-point iterations, its located beads; θ0 the mid-point azimuths (twins)."""
+
+    g: int
+    a: int
+    b: int
+    xi: np.ndarray
+    V0: np.ndarray
+    vbar0: np.ndarray
+    hint: np.ndarray
+    rc: np.ndarray
+    Q: np.ndarray
+    theta0: np.ndarray | None = None
+    located: object = None
+
+
 class CoupledEngine:
     """Advance dumbbells two-way coupled to a factored Stokes operator (see the module doc)."""
 
@@ -232,28 +262,9 @@ class CoupledEngine:
                                          "boundary", "control_variate", "observe")}
         self.diagnostics = {"fene_clips": 0}
         n = params.dumbbells
-        self._work = None  # whole-ensemble work arrays, allocated on first use (not by the blocked step)
         # self-exclusion (module doc): two halves, each advected by the other's doubled flow
         self.group_edges = [0, n // 2, n] if (params.self_exclusion and n >= 2) else [0, n]
         self._base = None
-
-    def _buffers(self):
-        if self._work is None:
-            n = self.params.dumbbells
-            self._work = (np.empty((2 * n, 3)), np.empty((n, 3)), np.empty((2 * n, 3)))
-        return self._work
-
-    @property
-    def _beads(self):
-        return self._buffers()[0]
-
-    @property
-    def _F(self):
-        return self._buffers()[1]
-
-    @property
-    def _loads(self):
-        return self._buffers()[2]
 
     # --- state --------------------------------------------------------------------------------
     def initial_state(self, rng: np.random.Generator) -> CoupledState:
@@ -276,25 +287,35 @@ class CoupledEngine:
             state.cells_eq = np.full(2 * p.dumbbells, -1, dtype=np.int64)
         return state
 
-    # --- pieces -------------------------------------------------------------------------------
-    def locate(self, rc, Q, hint):
+    # --- whole-ensemble helpers (checks and tools; the step itself works in blocks) ----------
+    def locate(self, rc: np.ndarray, Q: np.ndarray, hint: np.ndarray | None = None):
+        """Locate the 2N beads of mid-points ``rc`` (N, 3) and connectors ``Q`` (N, 3, spring units)
+        (bead 1 of all, then bead 2 of all; ``hint`` (2N,) cells to start the walks from)."""
         t0 = time.perf_counter()
-        KC.beads_from(rc, Q, self.s, self._beads)
-        loc = self.setup.evaluator.locate(self._beads, cells_hint=hint)
+        beads = np.empty((2 * rc.shape[0], 3))
+        KC.beads_from(rc, Q, self.s, beads)
+        loc = self.setup.evaluator.locate(beads, cells_hint=hint)
         self.timings["locate"] += time.perf_counter() - t0
         return loc
 
-    def load(self, Q, loc, allow_outside=False):
+    def point_forces(self, Q: np.ndarray) -> np.ndarray:
+        """(2N, 3) point forces on the fluid, +c F̂(Q̂) at bead 1 and −c F̂(Q̂) at bead 2 (flow units)."""
+        F = np.empty_like(Q)
+        KD.spring_forces(Q, self.b, F)
+        out = np.empty((2 * Q.shape[0], 3))
+        KC.bead_loads(F, self.c, out)
+        return out
+
+    def load(self, Q: np.ndarray, loc, allow_outside: bool = False) -> np.ndarray:
         """(3, n_u) load vector ⟨f_p, φ⟩ of the weighted spring forces at the located beads."""
         t0 = time.perf_counter()
-        KD.spring_forces(Q, self.b, self._F)
-        KC.bead_loads(self._F, self.c, self._loads)
-        out = self.setup.evaluator.spread(self._loads, located=loc, n_dofs=self.n_u, basis_kind="P2",
-                                          allow_outside=allow_outside)
+        out = self.setup.evaluator.spread(self.point_forces(Q), located=loc, n_dofs=self.n_u,
+                                          basis_kind="P2", allow_outside=allow_outside)
         self.timings["spring_spread"] += time.perf_counter() - t0
         return out
 
-    def solve(self, load, with_body=True):
+    def solve(self, load: np.ndarray, with_body: bool = True) -> tuple[np.ndarray, np.ndarray]:
+        """(u, p) of the load (3, n_u), with the body and wall velocities if ``with_body``."""
         t0 = time.perf_counter()
         pr, st = self.setup.problem, self.setup
         wv = st.wall_velocity if with_body else None
@@ -303,46 +324,26 @@ class CoupledEngine:
         self.timings["solve"] += time.perf_counter() - t0
         return u, p
 
-    def _group_loads(self, Q, loc):
-        """Per-group loads at located beads (whole-ensemble arrays; forces of the other groups
-        masked)."""
-        e = self.group_edges
-        if len(e) == 2:
-            return [self.load(Q, loc)]
-        n = self.params.dumbbells
-        out = []
-        t0 = time.perf_counter()
-        KD.spring_forces(Q, self.b, self._F)
-        KC.bead_loads(self._F, self.c, self._loads)
-        for g in range(len(e) - 1):
-            f = np.zeros_like(self._loads)
-            for off in (0, n):
-                f[off + e[g]:off + e[g + 1]] = self._loads[off + e[g]:off + e[g + 1]]
-            out.append(self.setup.evaluator.spread(f, located=loc, n_dofs=self.n_u, basis_kind="P2"))
-        self.timings["spring_spread"] += time.perf_counter() - t0
-        return out
+    def base_flow(self) -> tuple[np.ndarray, np.ndarray]:
+        """(u, p) of the body (and wall) velocity with no polymer load, solved once."""
+        if self._base is None:
+            self._base = self.solve(np.zeros((3, self.n_u)))
+        return self._base
 
-    def _group_velocities(self, seen, loc):
-        """V̂, v̄ at all beads, each group's beads in its own field ``seen[g]``."""
-        if len(seen) == 1:
-            return self.velocities(seen[0], loc)
-        e, n = self.group_edges, self.params.dumbbells
-        V, vbar = np.empty((n, 3)), np.empty((n, 3))
-        for g, ug in enumerate(seen):
-            Vg, vg = self.velocities(ug, loc)
-            V[e[g]:e[g + 1]], vbar[e[g]:e[g + 1]] = Vg[e[g]:e[g + 1]], vg[e[g]:e[g + 1]]
-        return V, vbar
-
-    def velocities(self, u, loc):
-        """V̂ (connector units per λ_H) and v̄ (+ drift) at the located beads."""
-        t0 = time.perf_counter()
-        vel = self.setup.evaluator.evaluate(u, located=loc, basis_kind="P2")
-        n = self.params.dumbbells
-        V = np.empty((n, 3))
-        vbar = np.empty((n, 3))
-        KC.relative_and_mean(vel, self.rel_scale, self.drift, V, vbar)
-        self.timings["evaluate"] += time.perf_counter() - t0
-        return V, vbar
+    def group_flows(self, loads: list[np.ndarray]):
+        """From the per-group loads: (u, p, load) of the whole ensemble for the observables and
+        the list of fields each group is advected with — the base flow plus G/(G − 1) × the flow
+        of the other groups' loads (G = 1: the whole flow).  One back-solve per group."""
+        ub, pb = self.base_flow()
+        if len(loads) == 1:
+            du, dp = self.solve(loads[0], with_body=False)
+            return ub + du, pb + dp, loads[0], [ub + du]
+        parts = [self.solve(L, with_body=False) for L in loads]
+        du = sum(q[0] for q in parts)
+        dp = sum(q[1] for q in parts)
+        G = len(loads)
+        seen = [ub + (G / (G - 1)) * (du - q[0]) for q in parts]
+        return ub + du, pb + dp, sum(loads), seen
 
     # --- control variate (module doc) ----------------------------------------------------------
     def _equilibrium_observe(self, state: CoupledState) -> dict:
@@ -394,8 +395,9 @@ class CoupledEngine:
         state.rc_eq[a:b], state.Q_eq[a:b] = rcb, Qb
         self.timings["control_variate"] += time.perf_counter() - t0
 
-    # --- blocked step (iterations = 1) ----------------------------------------------------------
+    # --- blocks -------------------------------------------------------------------------------
     def _blocks(self, lo: int = 0, hi: int | None = None):
+        """(a, b) of consecutive blocks of at most :data:`BLOCK` dumbbells covering lo..hi."""
         hi = self.params.dumbbells if hi is None else hi
         for a in range(lo, hi, BLOCK):
             yield a, min(hi, a + BLOCK)
@@ -406,27 +408,6 @@ class CoupledEngine:
         for g in range(len(e) - 1):
             for a, b in self._blocks(e[g], e[g + 1]):
                 yield g, a, b
-
-    def base_flow(self):
-        """(u, p) of the body (and wall) velocity with no polymer load, solved once."""
-        if self._base is None:
-            self._base = self.solve(np.zeros((3, self.n_u)))
-        return self._base
-
-    def group_flows(self, loads):
-        """From the per-group loads: (u, p, load) of the whole ensemble for the observables and
-        the field each group is advected with — the base flow plus G/(G − 1) × the flow of the
-        other groups' loads (G = 1: the whole flow).  One back-solve per group."""
-        ub, pb = self.base_flow()
-        if len(loads) == 1:
-            du, dp = self.solve(loads[0], with_body=False)
-            return ub + du, pb + dp, loads[0], [ub + du]
-        parts = [self.solve(L, with_body=False) for L in loads]
-        du = sum(q[0] for q in parts)
-        dp = sum(q[1] for q in parts)
-        G = len(loads)
-        seen = [ub + (G / (G - 1)) * (du - q[0]) for q in parts]
-        return ub + du, pb + dp, sum(loads), seen
 
     def _locate_block(self, rc, Q, cells, a, b, step, what="beads"):
         """Locate the 2(b − a) beads of dumbbells a..b (hints from ``cells``, the (2N,) bead
@@ -449,16 +430,50 @@ class CoupledEngine:
         for a, b in self._blocks(lo, hi):
             _, loc = self._locate_block(rc, Q, cells, a, b, step, what)
             cells[a:b], cells[n + a:n + b] = loc.cells[: b - a], loc.cells[b - a:]
-            F = np.empty((b - a, 3))
-            KD.spring_forces(Q[a:b], self.b, F)
-            loads = np.empty((2 * (b - a), 3))
-            KC.bead_loads(F, self.c, loads)
-            load += self.setup.evaluator.spread(loads, located=loc, n_dofs=self.n_u, basis_kind="P2")
+            load += self.setup.evaluator.spread(self.point_forces(Q[a:b]), located=loc, n_dofs=self.n_u,
+                                                basis_kind="P2")
         self.timings["spring_spread"] += time.perf_counter() - t0
         return load
 
-    def _step_blocked(self, state: CoupledState, rng: np.random.Generator) -> dict:
-        """One step as :meth:`step` (module doc, items 1–9) with the particle work in blocks."""
+    def _velocities_block(self, u, loc, m):
+        """V̂ (connector units per λ_H) and v̄ (+ drift, flow units) of m dumbbells in the field u
+        at their located beads."""
+        t0 = time.perf_counter()
+        vel = self.setup.evaluator.evaluate(u, located=loc, basis_kind="P2")
+        V, vbar = np.empty((m, 3)), np.empty((m, 3))
+        KC.relative_and_mean(vel, self.rel_scale, self.drift, V, vbar)
+        self.timings["evaluate"] += time.perf_counter() - t0
+        return V, vbar
+
+    # --- the step (module doc, items 1–9) ----------------------------------------------------
+    def step(self, state: CoupledState, rng: np.random.Generator) -> dict:
+        """Advance ``state`` in place by dt; return the observables at the start of the step.
+
+        The dumbbells go through in blocks of :data:`BLOCK` (in group order, then dumbbell
+        order).  With ``iterations = 1`` each block is predicted, corrected (FENE) and finished
+        in one pass, so the work memory is that of one block.  With ``iterations > 1`` each
+        fixed-point iteration is a pass over the blocks spreading the latest iterate's loads,
+        the re-solve of all of them, then a corrector pass over the blocks; the blocks' noise,
+        start-of-step velocities and iterates are kept between the passes (whole-ensemble
+        memory).
+
+        Parameters
+        ----------
+        state : CoupledState
+            Mid-points, connectors and located cells at t_n = n dt; replaced by those at t_{n+1}.
+        rng : numpy.random.Generator
+            The run's generator: ``standard_normal((m, 6))`` per block, in block order.
+
+        Returns
+        -------
+        dict
+            Observables at t_n (flow units), with ``<key>_eq`` of the control variate if enabled.
+
+        Raises
+        ------
+        PolymerBlowUp
+            A bead outside the mesh, a bad bead state or observable, or a runaway (item 9).
+        """
         p = self.params
         cells = state.cells.copy()
         e = self.group_edges
@@ -470,60 +485,116 @@ class CoupledEngine:
         self.timings["observe"] += time.perf_counter() - t0
         if p.control_variate:
             obs.update(self._equilibrium_observe(state))
-        fene = p.model == "fene"
+        pending = []
         for g, a, b in self._group_blocks():
-            m = b - a
-            t0 = time.perf_counter()
-            _, loc = self._locate_block(state.rc, state.Q, cells, a, b, state.step)
-            self.timings["locate"] += time.perf_counter() - t0
-            V0, vbar0 = self._velocities_block(seen[g], loc, m)
-            xi = rng.standard_normal((m, 6))
-            t0 = time.perf_counter()
-            rc0, Q0 = state.rc[a:b], state.Q[a:b]
-            theta0 = np.arctan2(rc0[:, 2], rc0[:, 1]) if p.control_variate else None
-            Qp, rcp = np.empty((m, 3)), np.empty((m, 3))
-            if fene:
-                KD.fene_predictor(Q0, V0, self.dtau, self.b, xi, self.sqrt_dtau, Qp)
+            blk = self._predict_block(state, rng, cells, seen[g], g, a, b)
+            if p.iterations == 1:
+                self._finish_block(state, blk)
             else:
-                KC.hookean_predictor(Q0, V0, self.dtau, xi, self.sqrt_dtau, Qp)
-            KC.centre_predictor(rc0, vbar0, self.dt, xi, self.sc, rcp)
-            self.timings["integrate"] += time.perf_counter() - t0
-            if fene:  # trapezoidal corrector with u^n at the predicted beads
-                t0 = time.perf_counter()
-                beads = np.empty((2 * m, 3))
-                KC.beads_from(rcp, Qp, self.s, beads)
-                loc1 = self.setup.evaluator.locate(beads, cells_hint=loc.cells)
-                if np.any(loc1.cells < 0):  # predicted beads may leave the box: clamp them by reflection
-                    loc1 = self.setup.evaluator.locate(self.setup.boundary(beads), cells_hint=loc.cells)
-                    if np.any(loc1.cells < 0):
-                        raise PolymerBlowUp(state.step, "predicted beads outside the mesh")
-                self.timings["locate"] += time.perf_counter() - t0
-                V1, vbar1 = self._velocities_block(seen[g], loc1, m)
-                t0 = time.perf_counter()
-                Qp = Q0.copy()
-                KD.fene_corrector(Qp, V0, V1, self.dtau, self.b, xi, self.sqrt_dtau)
-                KC.centre_corrector(rc0, vbar0, vbar1, self.dt, xi, self.sc, rcp)
-                self.timings["integrate"] += time.perf_counter() - t0
-            t0 = time.perf_counter()
-            bad = KC.bad_state(rcp, Qp, 0.0, self.b)
-            if bad.any():
-                raise PolymerBlowUp(state.step, BLOW_UP_REASONS[int(bad.max())] + f" ({int(np.count_nonzero(bad))} dumbbells)")
-            beads = np.empty((2 * m, 3))
-            KC.beads_from(rcp, Qp, self.s, beads)
-            beads = self.setup.boundary(beads)
-            rcn, Qn = np.empty((m, 3)), np.empty((m, 3))
-            KC.from_beads(beads, self.s, self.setup.xmin, self.period or 0.0, rcn, Qn)
-            if fene:
-                self.diagnostics["fene_clips"] += int(KC.clip_fene(Qn, self.b, 1.0 - 1e-9))
-            state.rc[a:b], state.Q[a:b] = rcn, Qn
-            if p.control_variate:
-                self._equilibrium_advance_block(state, xi, a, b, theta0)
-            self.timings["boundary"] += time.perf_counter() - t0
+                pending.append(blk)
+        for _ in range(p.iterations - 1):  # fixed-point iterations: re-solve with the latest loads
+            seen = self.group_flows(self._iterate_loads(pending, state.step))[3]
+            for blk in pending:
+                self._correct_block(state, blk, seen[blk.g], blk.located)
+        for blk in pending:
+            self._finish_block(state, blk)
         return self._finish_step(state, rng, obs, cells)
 
-    def _finish_step(self, state: CoupledState, rng, obs: dict, cells) -> dict:
-        """End of a step (both paths): inflow recycling, state checks (module doc, item 9), the
-        located cells kept as the next step's hints, t_{n+1}."""
+    def _predict_block(self, state: CoupledState, rng: np.random.Generator, cells: np.ndarray,
+                       u: np.ndarray, g: int, a: int, b: int) -> _Block:
+        """Items 4–6 for dumbbells a..b of group g in its field ``u``; for FENE also the first
+        corrector, with the same field at the predicted beads (item 7)."""
+        p = self.params
+        m = b - a
+        t0 = time.perf_counter()
+        _, loc = self._locate_block(state.rc, state.Q, cells, a, b, state.step)
+        self.timings["locate"] += time.perf_counter() - t0
+        V0, vbar0 = self._velocities_block(u, loc, m)
+        xi = rng.standard_normal((m, 6))
+        t0 = time.perf_counter()
+        rc0, Q0 = state.rc[a:b], state.Q[a:b]
+        theta0 = np.arctan2(rc0[:, 2], rc0[:, 1]) if p.control_variate else None
+        Qp, rcp = np.empty((m, 3)), np.empty((m, 3))
+        if p.model == "fene":
+            KD.fene_predictor(Q0, V0, self.dtau, self.b, xi, self.sqrt_dtau, Qp)
+        else:
+            KC.hookean_predictor(Q0, V0, self.dtau, xi, self.sqrt_dtau, Qp)
+        KC.centre_predictor(rc0, vbar0, self.dt, xi, self.sc, rcp)
+        self.timings["integrate"] += time.perf_counter() - t0
+        blk = _Block(g, a, b, xi, V0, vbar0, loc.cells, rcp, Qp, theta0)
+        if p.model == "fene":
+            self._correct_block(state, blk, u, self._locate_iterate(blk, state.step))
+        return blk
+
+    def _locate_iterate(self, blk: _Block, step: int):
+        """Located beads of the block's latest iterate (walks from its start-of-step cells);
+        predicted beads may leave the box: then all of the block's are clamped by the boundary
+        map for the location (the iterate itself is kept)."""
+        t0 = time.perf_counter()
+        beads = np.empty((2 * (blk.b - blk.a), 3))
+        KC.beads_from(blk.rc, blk.Q, self.s, beads)
+        loc = self.setup.evaluator.locate(beads, cells_hint=blk.hint)
+        if np.any(loc.cells < 0):
+            loc = self.setup.evaluator.locate(self.setup.boundary(beads), cells_hint=blk.hint)
+            if np.any(loc.cells < 0):
+                raise PolymerBlowUp(step, "predicted beads outside the mesh")
+        self.timings["locate"] += time.perf_counter() - t0
+        return loc
+
+    def _iterate_loads(self, blocks: list[_Block], step: int) -> list[np.ndarray]:
+        """Per-group loads of the latest iterates, summed block by block in order (the located
+        beads are kept in ``blk.located`` for the corrector pass)."""
+        loads = [np.zeros((3, self.n_u)) for _ in range(len(self.group_edges) - 1)]
+        for blk in blocks:
+            blk.located = self._locate_iterate(blk, step)
+            t0 = time.perf_counter()
+            Q = blk.Q if self.params.model == "hookean" else _ball(blk.Q, self.b)
+            loads[blk.g] += self.setup.evaluator.spread(self.point_forces(Q), located=blk.located,
+                                                        n_dofs=self.n_u, basis_kind="P2")
+            self.timings["spring_spread"] += time.perf_counter() - t0
+        return loads
+
+    def _correct_block(self, state: CoupledState, blk: _Block, u: np.ndarray, loc) -> None:
+        """Item 7: the trapezoidal corrector of the block from its start-of-step state with the
+        velocities of ``u`` at the located iterate ``loc`` and the block's own noise."""
+        m = blk.b - blk.a
+        V1, vbar1 = self._velocities_block(u, loc, m)
+        t0 = time.perf_counter()
+        rc0, Q0 = state.rc[blk.a:blk.b], state.Q[blk.a:blk.b]
+        Qn = np.empty((m, 3))
+        if self.params.model == "fene":
+            Qn[:] = Q0
+            KD.fene_corrector(Qn, blk.V0, V1, self.dtau, self.b, blk.xi, self.sqrt_dtau)
+        else:
+            KC.hookean_corrector(Q0, blk.V0, V1, self.dtau, blk.xi, self.sqrt_dtau, Qn)
+        KC.centre_corrector(rc0, blk.vbar0, vbar1, self.dt, blk.xi, self.sc, blk.rc)
+        blk.Q = Qn
+        self.timings["integrate"] += time.perf_counter() - t0
+
+    def _finish_block(self, state: CoupledState, blk: _Block) -> None:
+        """Items 8–9 for the block: state checks, boundaries, FENE clip, the new state written;
+        then the block's equilibrium twins."""
+        t0 = time.perf_counter()
+        a, b = blk.a, blk.b
+        bad = KC.bad_state(blk.rc, blk.Q, 0.0, self.b)
+        if bad.any():
+            raise PolymerBlowUp(state.step, BLOW_UP_REASONS[int(bad.max())] + f" ({int(np.count_nonzero(bad))} dumbbells)")
+        beads = np.empty((2 * (b - a), 3))
+        KC.beads_from(blk.rc, blk.Q, self.s, beads)
+        beads = self.setup.boundary(beads)
+        rcn, Qn = np.empty((b - a, 3)), np.empty((b - a, 3))
+        KC.from_beads(beads, self.s, self.setup.xmin, self.period or 0.0, rcn, Qn)
+        if self.params.model == "fene":
+            self.diagnostics["fene_clips"] += int(KC.clip_fene(Qn, self.b, 1.0 - 1e-9))
+        state.rc[a:b], state.Q[a:b] = rcn, Qn
+        if self.params.control_variate:
+            self._equilibrium_advance_block(state, blk.xi, a, b, blk.theta0)
+        self.timings["boundary"] += time.perf_counter() - t0
+
+    def _finish_step(self, state: CoupledState, rng: np.random.Generator, obs: dict,
+                     cells: np.ndarray) -> dict:
+        """End of a step: inflow recycling, state checks (module doc, item 9), the located cells
+        kept as the next step's hints, t_{n+1}."""
         t0 = time.perf_counter()
         if self.setup.recycle is not None:
             recycled = self.setup.recycle(state.rc, state.Q, rng, self.s, self.params.spring)
@@ -544,99 +615,10 @@ class CoupledEngine:
             raise PolymerBlowUp(state.step - 1, reason)
         return obs
 
-    def _velocities_block(self, u, loc, m):
-        t0 = time.perf_counter()
-        vel = self.setup.evaluator.evaluate(u, located=loc, basis_kind="P2")
-        V, vbar = np.empty((m, 3)), np.empty((m, 3))
-        KC.relative_and_mean(vel, self.rel_scale, self.drift, V, vbar)
-        self.timings["evaluate"] += time.perf_counter() - t0
-        return V, vbar
 
-    def step(self, state: CoupledState, rng: np.random.Generator) -> dict:
-        """Advance ``state`` in place by dt; return the observables at the start of the step.
-
-        With ``iterations = 1`` (Hookean Euler–Maruyama, FENE predictor–corrector on u^n) the
-        dumbbells go through in blocks of :data:`BLOCK` (:meth:`_step_blocked`): memory per
-        dumbbell is the state alone.  Fixed-point iterations (``iterations > 1``) re-solve with
-        the predicted loads of *all* dumbbells and use whole-ensemble work arrays.
-        """
-        if self.params.iterations == 1:
-            return self._step_blocked(state, rng)
-        return self._step_full(state, rng)
-
-    def _step_full(self, state: CoupledState, rng: np.random.Generator) -> dict:
-        """One step with whole-ensemble work arrays (any ``iterations``)."""
-        p = self.params
-        n = p.dumbbells
-        loc = self.locate(state.rc, state.Q, state.cells)
-        if np.any(loc.cells < 0):
-            raise PolymerBlowUp(state.step, f"{int(np.count_nonzero(loc.cells < 0))} beads outside the mesh")
-        u, pres, load, seen = self.group_flows(self._group_loads(state.Q, loc))
-        t0 = time.perf_counter()
-        obs = self.setup.observe(u, pres, load, (state, self))
-        self.timings["observe"] += time.perf_counter() - t0
-        if p.control_variate:
-            obs.update(self._equilibrium_observe(state))
-            theta0 = np.arctan2(state.rc[:, 2], state.rc[:, 1])
-
-        V0, vbar0 = self._group_velocities(seen, loc)
-        xi = rng.standard_normal((n, 6))
-
-        t0 = time.perf_counter()
-        Qp = np.empty_like(state.Q)
-        rcp = np.empty_like(state.rc)
-        if p.model == "fene":
-            KD.fene_predictor(state.Q, V0, self.dtau, self.b, xi, self.sqrt_dtau, Qp)
-        else:
-            KC.hookean_predictor(state.Q, V0, self.dtau, xi, self.sqrt_dtau, Qp)
-        KC.centre_predictor(state.rc, vbar0, self.dt, xi, self.sc, rcp)
-        self.timings["integrate"] += time.perf_counter() - t0
-        n_corr = p.iterations if p.model == "fene" else p.iterations - 1
-        for j in range(n_corr):
-            loc1 = self.locate(rcp, Qp, loc.cells)
-            if np.any(loc1.cells < 0):  # predicted beads may leave the box: clamp them by reflection
-                self._beads[:] = self.setup.boundary(self._beads)
-                loc1 = self.setup.evaluator.locate(self._beads, cells_hint=loc.cells)
-                if np.any(loc1.cells < 0):
-                    raise PolymerBlowUp(state.step, "predicted beads outside the mesh")
-            if p.model == "fene" and j == 0:
-                seen1 = seen
-            else:
-                seen1 = self.group_flows(self._group_loads(Qp if p.model == "hookean" else _ball(Qp, self.b), loc1))[3]
-            V1, vbar1 = self._group_velocities(seen1, loc1)
-            t0 = time.perf_counter()
-            Qn = np.empty_like(state.Q)
-            if p.model == "fene":
-                Qn[:] = state.Q
-                KD.fene_corrector(Qn, V0, V1, self.dtau, self.b, xi, self.sqrt_dtau)
-            else:
-                KC.hookean_corrector(state.Q, V0, V1, self.dtau, xi, self.sqrt_dtau, Qn)
-            KC.centre_corrector(state.rc, vbar0, vbar1, self.dt, xi, self.sc, rcp)
-            Qp = Qn
-            self.timings["integrate"] += time.perf_counter() - t0
-
-        t0 = time.perf_counter()
-        bad = KC.bad_state(rcp, Qp, 0.0, self.b)
-        if bad.any():
-            code = int(bad.max())
-            raise PolymerBlowUp(state.step, BLOW_UP_REASONS[code]
-                                + f" ({int(np.count_nonzero(bad))} dumbbells)")
-        KC.beads_from(rcp, Qp, self.s, self._beads)
-        beads = self.setup.boundary(self._beads)
-        KC.from_beads(beads, self.s, self.setup.xmin, self.period or 0.0, state.rc, state.Q)
-        if p.model == "fene":
-            self.diagnostics["fene_clips"] += int(KC.clip_fene(state.Q, self.b, 1.0 - 1e-9))
-        if p.control_variate:
-            self._equilibrium_advance_block(state, xi, 0, n, theta0)
-        self.timings["boundary"] += time.perf_counter() - t0
-        return self._finish_step(state, rng, obs, loc.cells)
-
-
-def _ball(Q, b):
+def _ball(Q: np.ndarray, b: float) -> np.ndarray:
     """Predicted FENE connectors may lie outside the ball; their spring force is undefined.  For a
     re-solve with predicted loads use the connector radially clipped to 0.999 sqrt(b)."""
     Qc = Q.copy()
     KC.clip_fene(Qc, b, 0.999)
     return Qc
-
-
