@@ -172,31 +172,44 @@ class FlowSpec(_Strict):
     solver: Literal["auto", "direct", "schur-cg", "minres"] = "auto"
 
 
+def _check_rules(section: str, values: dict) -> None:
+    """The value rules of :func:`fem_flag.polymer.params.first_violation` on the keys of one
+    table, as a one-line ``ValueError`` naming ``section.key`` (imported here: the rules live with
+    the parameters they guard, and a Newtonian scene never needs them)."""
+    from fem_flag.polymer.params import first_violation
+
+    bad = first_violation(values)
+    if bad is not None:
+        name, rule = bad
+        raise ValueError(f"{section}.{name} = {values[name]!r}: must be {rule}")
+
+
 class PolymerSpec(_Strict):
     """``model = "none"`` builds no polymer; ``"oldroyd-b"`` solves the Oldroyd-B continuum
     (De, gamma; helix and rotating-spheroid scenes); ``"hookean"`` / ``"fene"`` add Brownian-dynamics
     dumbbells two-way coupled to the flow (helix scenes, spheroids rotating in an x-periodic box
     or translating between walls).
-    Parameters as DESIGN §1: De = λ_H ω, Gd = sqrt(3 k_BT/H) in the scene's length unit
-    (1/k for the helix; the major semi-axis for the spheroid, so the reference study's
-    spheroid Gd, defined with the minor semi-axis a, is this Gd divided by a),
-    gamma = η_p/η_s, b = H Q_m²/k_BT (FENE only)."""
+    Parameters in flow units (length 1/k, time 1/ω, η_s = 1): De = λ_H ω, Gd = sqrt(3 k_BT/H) in
+    the scene's length unit (1/k for the helix; the major semi-axis for the spheroid, so the
+    reference study's spheroid Gd, defined with the minor semi-axis a, is this Gd divided by a),
+    gamma = η_p/η_s, b = H Q_m²/k_BT (FENE only).  The value rules (De > 0, b > 3, ...) are those
+    of :class:`fem_flag.polymer.params.PolymerParams`, checked by :func:`_check`."""
 
     model: Literal["none", "oldroyd-b", "hookean", "fene"] = "none"
-    De: Positive | None = None
-    Gd: Positive | None = None
-    gamma: Annotated[float, Field(ge=0)] = 0.05
-    b: Annotated[float, Field(gt=3)] | None = None
-    dumbbells: Annotated[int, Field(ge=1)] = 10_000
-    seed: Annotated[int, Field(ge=0)] = 0
-    region_radius: Positive = 2.4
-    iterations: Annotated[int, Field(ge=1)] = 1
-    # equilibrium twins on the same (rotated) noise, subtracted from U, N, D (fem_flag.polymer.coupled)
+    De: float | None = None
+    Gd: float | None = None
+    gamma: float = 0.05
+    b: float | None = None
+    dumbbells: int = 10_000
+    seed: int = 0
+    region_radius: float = 2.4
+    iterations: int = 1
+    # equilibrium twins on the same (rotated) noise, subtracted from U, N, D (fem_flag.polymer.engine)
     control_variate: bool = False
     # each half of the dumbbells is advected by the other half's doubled flow, so no simulated
-    # dumbbell feels its own (weighted) point forces (fem_flag.polymer.coupled)
+    # dumbbell feels its own (weighted) point forces (fem_flag.polymer.engine)
     self_exclusion: bool = True
-    checkpoint_every: Annotated[int, Field(ge=1)] | None = None
+    checkpoint_every: int | None = None
     # Oldroyd-B only: carry log c (Fattal–Kupferman) instead of τ (fem_flag.polymer.oldroyd)
     log_conformation: bool = False
 
@@ -210,6 +223,7 @@ class PolymerSpec(_Strict):
             if extra:
                 raise ValueError(f"polymer.{sorted(extra)[0]}: not a parameter of the Oldroyd-B continuum "
                                  "(it takes De, gamma and log_conformation)")
+            _check_rules("polymer", {"De": self.De, "gamma": self.gamma})
             return self
         if "log_conformation" in set_keys:
             raise ValueError("polymer.log_conformation applies to model = 'oldroyd-b' only")
@@ -222,16 +236,22 @@ class PolymerSpec(_Strict):
                 raise ValueError(f"polymer.{key} is required for polymer.model = {self.model!r}")
         if self.model == "fene" and self.b is None:
             raise ValueError("polymer.b (FENE extensibility, > 3) is required for polymer.model = 'fene'")
-        if self.model == "hookean" and self.b is not None:
-            raise ValueError("polymer.b is only for polymer.model = 'fene' (Hookean springs are infinitely extensible)")
+        _check_rules("polymer", {k: getattr(self, k) for k in (
+            "model", "De", "Gd", "gamma", "b", "dumbbells", "seed", "region_radius", "iterations",
+            "checkpoint_every")})
         return self
 
 
 class TimeSpec(_Strict):
-    """Time stepping of polymer scenes (time unit 1/ω)."""
+    """Time stepping of polymer scenes (time unit 1/ω): dt > 0, t_end > 0, at least one step."""
 
-    dt: Positive = 0.01
-    t_end: Positive = 1.0
+    dt: float = 0.01
+    t_end: float = 1.0
+
+    @model_validator(mode="after")
+    def _check(self):
+        _check_rules("time", {"dt": self.dt, "t_end": self.t_end})
+        return self
 
 
 class OutputSpec(_Strict):

@@ -38,9 +38,32 @@ def _params(**kw):
 def test_params_validation_names_the_parameter():
     for kw, name in [({"De": 0}, "De"), ({"Gd": -1}, "Gd"), ({"gamma": -0.1}, "gamma"),
                      ({"dumbbells": 0}, "dumbbells"), ({"dt": 0}, "dt"), ({"model": "fene"}, "b"),
-                     ({"b": 10.0}, "b"), ({"iterations": 0}, "iterations"), ({"model": "x"}, "model")]:
+                     ({"b": 10.0}, "b"), ({"iterations": 0}, "iterations"), ({"model": "x"}, "model"),
+                     ({"seed": -1}, "seed"), ({"checkpoint_every": 0}, "checkpoint_every"),
+                     ({"dt": 0.1, "t_end": 0.04}, "t_end"), ({"region_radius": math.nan}, "region_radius")]:
         with pytest.raises(ValueError, match=rf"PolymerParams\.{name} "):
             _params(**kw)
+
+
+def test_params_from_scene_follow_the_same_rules():
+    # PolymerParams.from_scene copies [polymer] and [time] (TimeSpec defaults without [time]); the
+    # scene and PolymerParams share one set of rules, so both reject the same values by name
+    from fem_flag.scene import SceneError, TimeSpec
+
+    poly = {"model": "fene", "De": 0.5, "Gd": 0.3, "gamma": 0.1, "b": 40.0, "dumbbells": 700, "seed": 3,
+            "iterations": 2, "checkpoint_every": 5, "control_variate": True, "self_exclusion": False}
+    p = PolymerParams.from_scene(scene_from_dict({**COARSE, "polymer": poly, "time": {"dt": 0.05, "t_end": 0.5}}))
+    assert p == PolymerParams(**poly, dt=0.05, t_end=0.5) and p.n_steps == 10
+    q = PolymerParams.from_scene(scene_from_dict({**COARSE, "polymer": {"model": "hookean", "De": 1.0, "Gd": 0.5}}))
+    assert (q.dt, q.t_end, q.b, q.region_radius) == (TimeSpec().dt, TimeSpec().t_end, None, 2.4)
+    for key, value, section in [("De", math.inf, "polymer"), ("b", 3.0, "polymer"), ("seed", -1, "polymer"),
+                                ("dt", 0.0, "time"), ("t_end", 1e-4, "time")]:
+        with pytest.raises(ValueError, match=rf"PolymerParams\.{key} "):
+            PolymerParams(**{**poly, "dt": 0.05, "t_end": 0.5, key: value})
+        tables = {"polymer": dict(poly), "time": {"dt": 0.05, "t_end": 0.5}}
+        tables[section][key] = value
+        with pytest.raises(SceneError, match=rf"^{section}\.{key} = "):
+            scene_from_dict({**COARSE, **tables})
 
 
 def test_weight_gives_polymer_viscosity_in_shear():
