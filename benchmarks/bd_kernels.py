@@ -1,9 +1,11 @@
 """Bead-step throughput of the coupled dumbbell engine on the default helix mesh (not a test).
 
-    python benchmarks/bd_kernels.py [--sizes 1e5 1e6 4e6] [--probes 2000] [--threads 2]
+    python benchmarks/bd_kernels.py [--sizes 1e5 1e6 4e6] [--probes 2000] [--threads 2] [--iterations 1]
 
-Per size N: one warm-up step, then 3 timed steps of the engine (``CoupledEngine.step``, Hookean,
-iterations = 1: the blocked step).  The particle part of a step (locate with warm start + P2
+Per size N: one warm-up step, then 3 timed steps of the engine (``CoupledEngine.step``, Hookean;
+with iterations = 1 each block of ``BLOCK`` dumbbells is finished before the next is read, so the
+work memory is one block's; iterations > 1 keeps every block's noise and iterate between the
+passes and adds one re-solve per extra iteration, which counts as solve time below).  The particle part of a step (locate with warm start + P2
 evaluation at 2N beads + spring forces + integrate + boundaries + spread onto the P2 load) is the
 step time less the Stokes back-solve and the observables; bead-steps/s = 2N / that time (median).
 Bytes per dumbbell are measured: the state arrays plus the peak of numpy's traced allocations
@@ -27,6 +29,7 @@ def main():
     ap.add_argument("--probes", type=int, default=2000)
     ap.add_argument("--threads", type=int, default=numba.config.NUMBA_NUM_THREADS)
     ap.add_argument("--scene", default="helix-newtonian")
+    ap.add_argument("--iterations", type=int, default=1)
     a = ap.parse_args()
     numba.set_num_threads(a.threads)
 
@@ -46,7 +49,7 @@ def main():
     rows = []
     for N in [int(s) for s in a.sizes]:
         p = PolymerParams(model="hookean", De=1.0, Gd=0.55, gamma=0.05, dumbbells=N, seed=0, dt=0.01,
-                          t_end=0.05)
+                          t_end=0.05, iterations=a.iterations)
         eng = CoupledEngine(setup, p)
         rng = np.random.Generator(np.random.PCG64(0))
         st = eng.initial_state(rng)

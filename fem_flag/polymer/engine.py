@@ -1,5 +1,8 @@
 r"""Two-way coupling of Brownian-dynamics dumbbells to the finite-element Stokes solver.
 
+(The module is over 600 lines only because of this derivation, about 140 lines, kept next to the
+code it justifies.)
+
 Units and parameters
 --------------------
 Flow units: length 1/k (the scene's length unit; the major semi-axis for a spheroid), time 1/ω,
@@ -52,9 +55,9 @@ Time step (order of operations in :meth:`CoupledEngine.step`)
 --------------------------------------------------------------
 1. beads from (rc, Q̂); locate (warm start from the previous step's cells).
 2. spring forces F̂(Q̂); weighted point loads ±c F̂ spread onto the P2 load vector (exact transpose
-   of evaluation), one load per half of the ensemble, summed block by block (below); one back-solve per half with the factored
-   operator, added to the base flow (body velocity, solved once): the whole flow u, and the
-   field u_g each half is advected with (self-exclusion, below).
+   of evaluation), one load per half of the ensemble, summed block by block (below); one
+   back-solve per half with the factored operator, added to the base flow (body velocity, solved
+   once): the whole flow u, and the field u_g each half is advected with (self-exclusion, below).
 3. observables at t_n from u: U = −⟨u_x⟩_lateral, torque N_x (drag D for a translating body; and
    the control-variate solve, below).
 4. u_g evaluated at each bead of half g → V̂0, v̄0 (+ frame drift α x̂ for the helix).
@@ -134,6 +137,7 @@ hints, so a restarted run continues bit-identically.
 
 from __future__ import annotations
 
+import logging
 import math
 import time
 from dataclasses import dataclass, field
@@ -142,7 +146,7 @@ from typing import Callable
 import numpy as np
 
 from fem_flag.errors import PolymerBlowUp
-from fem_flag.fem.points import PointEvaluator
+from fem_flag.fem.points import Located, PointEvaluator
 from fem_flag.kernels import coupled as KC
 from fem_flag.kernels import dumbbells as KD
 from fem_flag.polymer.dumbbells import paper_initial
@@ -150,10 +154,11 @@ from fem_flag.polymer.params import PolymerParams
 
 __all__ = ["BLOCK", "BLOW_UP_REASONS", "CoupledSetup", "CoupledState", "CoupledEngine", "runaway"]
 
+logger = logging.getLogger(__name__)
 
-#: Dumbbells per block of the blocked step (work arrays ~ 1 KB per dumbbell of a block, so ~70 MB
-#: per block, independent of N).  Part of the arithmetic: results are reproducible for a given
-#: value (the load is summed block by block in a fixed order).
+#: Dumbbells per block of the step (with iterations = 1 the work arrays are ~ 1 KB per dumbbell of
+#: a block, so ~70 MB, independent of N).  Part of the arithmetic: results are reproducible for a
+#: given value (the load is summed block by block in a fixed order).
 BLOCK = 65_536
 
 #: Reasons for the codes of :func:`fem_flag.kernels.coupled.bad_state`.
@@ -167,7 +172,22 @@ _REFERENCE = {"U": "U0", "torque": "N0", "drag": "D0", "wall_shear": "wall_shear
 
 
 def runaway(obs: dict, newtonian: dict, factor: float = RUNAWAY_FACTOR) -> str | None:
-    """The first observable beyond ``factor`` × its Newtonian reference, as a reason, or None."""
+    """The first observable beyond ``factor`` × its Newtonian reference, as a reason, or None.
+
+    Parameters
+    ----------
+    obs : dict
+        Observables of a step (flow units): ``U``, ``torque``, ``drag``, ``wall_shear`` if present.
+    newtonian : dict
+        References ``U0``, ``N0``, ``D0``, ``wall_shear`` of the same mesh (zero polymer load).
+    factor : float
+        Allowed ratio |obs/reference|.
+
+    Returns
+    -------
+    str or None
+        E.g. ``"runaway U = 2.7e+08, 1.5e+09× its Newtonian value"``.
+    """
     for k, ref in _REFERENCE.items():
         if k in obs and ref in newtonian and abs(obs[k]) > factor * abs(newtonian[ref]) > 0:
             return f"runaway {k} = {obs[k]:.3g}, {abs(obs[k] / newtonian[ref]):.3g}× its Newtonian value"
@@ -181,12 +201,36 @@ def runaway(obs: dict, newtonian: dict, factor: float = RUNAWAY_FACTOR) -> str |
 class CoupledSetup:
     """What the engine needs from a scene: the factored operator and the geometry hooks.
 
-    ``boundary(beads) -> beads`` applies bounce-back/reflection (x wrap is done on the mid-points);
-    ``sample(n, rng) -> (n, 3)`` draws initial mid-points uniform in the seeded region of volume
-    ``volume``; ``observe(u, p, load, x) -> dict`` returns the per-step observables (floats);
-    ``drift`` (3,) is added to the bead advection velocity (frame velocity).  ``recycle(rc, Q, rng, s, spring)
-    -> indices``, if given, acts in place on the main ensemble after the boundaries of every step
-    (an outflow/inflow condition) and returns the indices of the dumbbells it replaced.
+    All lengths in 1/k, velocities in k⁻¹ω (flow units).
+
+    Attributes
+    ----------
+    problem, solver, evaluator
+        The Stokes problem (``rhs``, ``expand``, ``n_u``), its factored operator (``solve``) and
+        the point locator/evaluator on its mesh.
+    volume : float
+        Volume of the seeded region (1/k³), for the statistical weight.
+    sample : callable
+        ``sample(n, rng) -> (n, 3)`` initial mid-points uniform in the seeded region.
+    boundary : callable
+        ``boundary(beads) -> beads`` bounce-back/reflection (x wrap is done on the mid-points).
+    observe, cv_observe : callable
+        ``observe(u, p, load, x) -> dict`` per-step observables (floats); ``cv_observe`` the same
+        for the twins' flow (default ``observe``).
+    body_velocity, wall_velocity
+        Boundary data of the base flow (solved once).
+    drift : ndarray (3,)
+        Added to the bead advection velocity (frame velocity, α x̂ for the helix).
+    xmin, period : float
+        x-period [xmin, xmin + period) of the mid-points, or ``period = None`` (no wrap).
+    newtonian : dict
+        Newtonian references (``U0``, ``N0``, ``D0``, ...) for the runaway check.
+    info : dict
+        Set-up facts for reports (cells, dofs, solver, timings).
+    recycle : callable or None
+        ``recycle(rc, Q, rng, s, spring) -> indices`` acts in place on the main ensemble after
+        the boundaries of every step (an outflow/inflow condition) and returns the indices of
+        the dumbbells it replaced.
     """
 
     problem: object
@@ -212,6 +256,23 @@ class CoupledSetup:
 # ------------------------------------------------------------------------------------------------
 @dataclass
 class CoupledState:
+    """The dumbbells between steps (what a checkpoint holds with the generator state).
+
+    Attributes
+    ----------
+    rc : ndarray (N, 3)
+        Mid-points (flow units, x wrapped into the period).
+    Q : ndarray (N, 3)
+        Connectors Q̂ = Q/s in spring units (s = sqrt(k_BT/H)).
+    cells : ndarray (2N,) of int64
+        Cells of the beads (bead 1 of all, then bead 2 of all) located in the last step: the
+        walks' start for the next one (−1: not yet located).
+    rc_eq, Q_eq, cells_eq
+        The same for the control variate's equilibrium twins, or None.
+    step : int
+        Steps done; t = step · dt.
+    """
+
     rc: np.ndarray
     Q: np.ndarray
     cells: np.ndarray
@@ -237,13 +298,32 @@ class _Block:
     rc: np.ndarray
     Q: np.ndarray
     theta0: np.ndarray | None = None
-    located: object = None
+    located: Located | None = None
 
 
 class CoupledEngine:
-    """Advance dumbbells two-way coupled to a factored Stokes operator (see the module doc)."""
+    """Advance dumbbells two-way coupled to a factored Stokes operator (see the module doc).
 
-    def __init__(self, setup: CoupledSetup, params: PolymerParams):
+    Parameters
+    ----------
+    setup : CoupledSetup
+        Operator and geometry hooks of the case.
+    params : PolymerParams
+        Model and run parameters (flow units).
+
+    Attributes
+    ----------
+    wH : float
+        Statistical weight times spring constant, w H = 3 γ V/(De Gd² N) (flow units).
+    c : float
+        Point force on the fluid per unit spring-unit force F̂, c = w H s.
+    timings : dict
+        Accumulated wall time (s) per part of the step.
+    diagnostics : dict
+        Counts: ``fene_clips`` (connectors shortened after a bounce), ``recycled`` (inflow).
+    """
+
+    def __init__(self, setup: CoupledSetup, params: PolymerParams) -> None:
         self.setup = setup
         self.params = params
         self.s = params.s
@@ -265,6 +345,8 @@ class CoupledEngine:
         # self-exclusion (module doc): two halves, each advected by the other's doubled flow
         self.group_edges = [0, n // 2, n] if (params.self_exclusion and n >= 2) else [0, n]
         self._base = None
+        logger.debug("coupled engine: %d %s dumbbells in %d group(s), blocks of %d, w H = %.6g",
+                     n, params.model, len(self.group_edges) - 1, BLOCK, self.wH)
 
     # --- state --------------------------------------------------------------------------------
     def initial_state(self, rng: np.random.Generator) -> CoupledState:
@@ -288,7 +370,7 @@ class CoupledEngine:
         return state
 
     # --- whole-ensemble helpers (checks and tools; the step itself works in blocks) ----------
-    def locate(self, rc: np.ndarray, Q: np.ndarray, hint: np.ndarray | None = None):
+    def locate(self, rc: np.ndarray, Q: np.ndarray, hint: np.ndarray | None = None) -> Located:
         """Locate the 2N beads of mid-points ``rc`` (N, 3) and connectors ``Q`` (N, 3, spring units)
         (bead 1 of all, then bead 2 of all; ``hint`` (2N,) cells to start the walks from)."""
         t0 = time.perf_counter()
@@ -306,7 +388,7 @@ class CoupledEngine:
         KC.bead_loads(F, self.c, out)
         return out
 
-    def load(self, Q: np.ndarray, loc, allow_outside: bool = False) -> np.ndarray:
+    def load(self, Q: np.ndarray, loc: Located, allow_outside: bool = False) -> np.ndarray:
         """(3, n_u) load vector ⟨f_p, φ⟩ of the weighted spring forces at the located beads."""
         t0 = time.perf_counter()
         out = self.setup.evaluator.spread(self.point_forces(Q), located=loc, n_dofs=self.n_u,
@@ -330,7 +412,7 @@ class CoupledEngine:
             self._base = self.solve(np.zeros((3, self.n_u)))
         return self._base
 
-    def group_flows(self, loads: list[np.ndarray]):
+    def group_flows(self, loads: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[np.ndarray]]:
         """From the per-group loads: (u, p, load) of the whole ensemble for the observables and
         the list of fields each group is advected with — the base flow plus G/(G − 1) × the flow
         of the other groups' loads (G = 1: the whole flow).  One back-solve per group."""
@@ -526,7 +608,7 @@ class CoupledEngine:
             self._correct_block(state, blk, u, self._locate_iterate(blk, state.step))
         return blk
 
-    def _locate_iterate(self, blk: _Block, step: int):
+    def _locate_iterate(self, blk: _Block, step: int) -> Located:
         """Located beads of the block's latest iterate (walks from its start-of-step cells);
         predicted beads may leave the box: then all of the block's are clamped by the boundary
         map for the location (the iterate itself is kept)."""
@@ -554,7 +636,7 @@ class CoupledEngine:
             self.timings["spring_spread"] += time.perf_counter() - t0
         return loads
 
-    def _correct_block(self, state: CoupledState, blk: _Block, u: np.ndarray, loc) -> None:
+    def _correct_block(self, state: CoupledState, blk: _Block, u: np.ndarray, loc: Located) -> None:
         """Item 7: the trapezoidal corrector of the block from its start-of-step state with the
         velocities of ``u`` at the located iterate ``loc`` and the block's own noise."""
         m = blk.b - blk.a
@@ -578,7 +660,8 @@ class CoupledEngine:
         a, b = blk.a, blk.b
         bad = KC.bad_state(blk.rc, blk.Q, 0.0, self.b)
         if bad.any():
-            raise PolymerBlowUp(state.step, BLOW_UP_REASONS[int(bad.max())] + f" ({int(np.count_nonzero(bad))} dumbbells)")
+            raise PolymerBlowUp(state.step, BLOW_UP_REASONS[int(bad.max())]
+                                + f" ({int(np.count_nonzero(bad))} dumbbells)")
         beads = np.empty((2 * (b - a), 3))
         KC.beads_from(blk.rc, blk.Q, self.s, beads)
         beads = self.setup.boundary(beads)
