@@ -39,9 +39,32 @@ def _params(**kw):
 def test_params_validation_names_the_parameter():
     for kw, name in [({"De": 0}, "De"), ({"Gd": -1}, "Gd"), ({"gamma": -0.1}, "gamma"),
                      ({"dumbbells": 0}, "dumbbells"), ({"dt": 0}, "dt"), ({"model": "fene"}, "b"),
-                     ({"b": 10.0}, "b"), ({"iterations": 0}, "iterations"), ({"model": "x"}, "model")]:
+                     ({"b": 10.0}, "b"), ({"iterations": 0}, "iterations"), ({"model": "x"}, "model"),
+                     ({"seed": -1}, "seed"), ({"checkpoint_every": 0}, "checkpoint_every"),
+                     ({"dt": 0.1, "t_end": 0.04}, "t_end"), ({"region_radius": math.nan}, "region_radius")]:
         with pytest.raises(ValueError, match=rf"PolymerParams\.{name} "):
             _params(**kw)
+
+
+def test_params_from_scene_follow_the_same_rules():
+    # PolymerParams.from_scene copies [polymer] and [time] (TimeSpec defaults without [time]); the
+    # scene and PolymerParams share one set of rules, so both reject the same values by name
+    from fem_flag.scene import SceneError, TimeSpec
+
+    poly = {"model": "fene", "De": 0.5, "Gd": 0.3, "gamma": 0.1, "b": 40.0, "dumbbells": 700, "seed": 3,
+            "iterations": 2, "checkpoint_every": 5, "control_variate": True, "self_exclusion": False}
+    p = PolymerParams.from_scene(scene_from_dict({**COARSE, "polymer": poly, "time": {"dt": 0.05, "t_end": 0.5}}))
+    assert p == PolymerParams(**poly, dt=0.05, t_end=0.5) and p.n_steps == 10
+    q = PolymerParams.from_scene(scene_from_dict({**COARSE, "polymer": {"model": "hookean", "De": 1.0, "Gd": 0.5}}))
+    assert (q.dt, q.t_end, q.b, q.region_radius) == (TimeSpec().dt, TimeSpec().t_end, None, 2.4)
+    for key, value, section in [("De", math.inf, "polymer"), ("b", 3.0, "polymer"), ("seed", -1, "polymer"),
+                                ("dt", 0.0, "time"), ("t_end", 1e-4, "time")]:
+        with pytest.raises(ValueError, match=rf"PolymerParams\.{key} "):
+            PolymerParams(**{**poly, "dt": 0.05, "t_end": 0.5, key: value})
+        tables = {"polymer": dict(poly), "time": {"dt": 0.05, "t_end": 0.5}}
+        tables[section][key] = value
+        with pytest.raises(SceneError, match=rf"^{section}\.{key} = "):
+            scene_from_dict({**COARSE, **tables})
 
 
 def test_weight_gives_polymer_viscosity_in_shear():
@@ -94,15 +117,16 @@ def test_load_spreading_is_transpose_and_force_free(helix):
     st = eng.initial_state(rng)
     loc = eng.locate(st.rc, st.Q, st.cells)
     load = eng.load(st.Q, loc)
+    forces = eng.point_forces(st.Q)
     # the P2 basis is a partition of unity: Σ_d load = Σ point forces = 0 per dumbbell (±F);
     # tolerance: rounding of ~6e3 terms of size |c F| ~ 1e-3
-    scale = np.abs(eng._loads).sum()
+    scale = np.abs(forces).sum()
     assert np.all(np.abs(load.sum(axis=1)) < 1e-13 * scale)
     # ⟨load, u⟩ = Σ_p F_p · u(x_p) for a random field u (exact transpose, to rounding)
     u = rng.standard_normal((3, helix.problem.n_u))
     lhs = np.sum(load * u)
-    rhs = np.sum(eng._loads * helix.evaluator.evaluate(u, located=loc, basis_kind="P2"))
-    assert abs(lhs - rhs) < 1e-12 * np.abs(eng._loads).sum() * np.abs(u).max()
+    rhs = np.sum(forces * helix.evaluator.evaluate(u, located=loc, basis_kind="P2"))
+    assert abs(lhs - rhs) < 1e-12 * scale * np.abs(u).max()
     # net x-force on the fluid zero ⇒ force-free helix; weight as derived
     assert math.isclose(eng.wH, 3 * p.gamma * helix.volume / (p.De * p.Gd**2 * p.dumbbells), rel_tol=1e-15)
 
@@ -138,27 +162,34 @@ def test_control_variate_is_uncoupled_and_starts_as_the_polymer_part(helix):
     assert not np.array_equal(on.state["Q_eq"], on.state["Q"])
 
 
+@pytest.mark.parametrize("iterations", [1, 2, 3])
 @pytest.mark.parametrize("model", ["hookean", "fene"])
-def test_blocked_step_equals_the_whole_ensemble_step(helix, monkeypatch, model):
-    # The blocked step (iterations = 1) must reproduce the whole-ensemble step: same noise stream
-    # (consecutive block draws = one draw), element-wise kernels; only the load's summation order
-    # differs (block by block), so states agree to round-off amplified over 4 steps (1e-9).
-    import fem_flag.polymer.engine as C
+def test_step_does_not_depend_on_the_block_size(helix, monkeypatch, model, iterations):
+    # The step works in blocks of BLOCK dumbbells for any number of fixed-point iterations.  With
+    # blocks of 400 (4 blocks, the self-exclusion halves split inside a block) and with one block of
+    # all 1500 the noise stream is the same (consecutive block draws = one draw), the kernels are
+    # element-wise and the iterates of every block are corrected from the same re-solve; only the
+    # load's summation order differs (block partial sums), so states and observables agree to
+    # round-off amplified over 4 steps (measured < 1e-12; bound 1e-9) and the cells exactly.
+    import fem_flag.polymer.engine as E
 
-    monkeypatch.setattr(C, "BLOCK", 400)
-    p = _params(model=model, b=40.0 if model == "fene" else None, control_variate=True, dumbbells=1500)
+    p = _params(model=model, b=40.0 if model == "fene" else None, control_variate=True, dumbbells=1500,
+                iterations=iterations)
     out = []
-    for name in ("_step_blocked", "_step_full"):
+    for block in (400, E.BLOCK):
+        monkeypatch.setattr(E, "BLOCK", block)
         eng = CoupledEngine(helix, p)
         rng = np.random.Generator(np.random.PCG64(5))
         st = eng.initial_state(rng)
-        series = [getattr(eng, name)(st, rng) for _ in range(4)]
-        out.append((st, series))
-    (a, sa), (b, sb) = out
-    for k in ("rc", "Q", "Q_eq"):
+        series = [eng.step(st, rng) for _ in range(4)]
+        out.append((st, series, eng.diagnostics))
+    (a, sa, da), (b, sb, db) = out
+    for k in ("rc", "Q", "rc_eq", "Q_eq"):
         np.testing.assert_allclose(getattr(a, k), getattr(b, k), rtol=0, atol=1e-9)
-    assert np.array_equal(a.cells, b.cells)
+    assert np.array_equal(a.cells, b.cells) and np.array_equal(a.cells_eq, b.cells_eq)
+    assert da == db
     for oa, ob in zip(sa, sb):
+        assert oa.keys() == ob.keys()
         for k in oa:
             assert math.isclose(oa[k], ob[k], rel_tol=1e-9, abs_tol=1e-12), k
 
