@@ -10,13 +10,14 @@ import numba
 import numpy as np
 import pytest
 
-from fem_flag.io.checkpoint import read_checkpoint
-from fem_flag.errors import PolymerBlowUp
 from fem_flag.cases import couette_setup, coupled_setup
-from fem_flag.runner import simulate_coupled
+from fem_flag.errors import PolymerBlowUp
+from fem_flag.io.checkpoint import read_checkpoint
+from fem_flag.models.dumbbells import params_from_scene
 from fem_flag.polymer.engine import CoupledEngine
 from fem_flag.polymer.params import PolymerParams
 from fem_flag.polymer.stress import helical_bins, kramers_kirkwood
+from fem_flag.runner import simulate_coupled
 from fem_flag.scene import scene_from_dict
 
 COARSE = {"geometry": {"kind": "helix", "filament_radius": 0.2, "lateral_size": 6.0},
@@ -53,9 +54,9 @@ def test_params_from_scene_follow_the_same_rules():
 
     poly = {"model": "fene", "De": 0.5, "Gd": 0.3, "gamma": 0.1, "b": 40.0, "dumbbells": 700, "seed": 3,
             "iterations": 2, "checkpoint_every": 5, "control_variate": True, "self_exclusion": False}
-    p = PolymerParams.from_scene(scene_from_dict({**COARSE, "polymer": poly, "time": {"dt": 0.05, "t_end": 0.5}}))
+    p = params_from_scene(scene_from_dict({**COARSE, "polymer": poly, "time": {"dt": 0.05, "t_end": 0.5}}))
     assert p == PolymerParams(**poly, dt=0.05, t_end=0.5) and p.n_steps == 10
-    q = PolymerParams.from_scene(scene_from_dict({**COARSE, "polymer": {"model": "hookean", "De": 1.0, "Gd": 0.5}}))
+    q = params_from_scene(scene_from_dict({**COARSE, "polymer": {"model": "hookean", "De": 1.0, "Gd": 0.5}}))
     assert (q.dt, q.t_end, q.b, q.region_radius) == (TimeSpec().dt, TimeSpec().t_end, None, 2.4)
     for key, value, section in [("De", math.inf, "polymer"), ("b", 3.0, "polymer"), ("seed", -1, "polymer"),
                                 ("dt", 0.0, "time"), ("t_end", 1e-4, "time")]:
@@ -328,8 +329,8 @@ def test_mesh_projection_conserves_the_ensemble_totals(helix):
 def test_helix_candidate_prefilter_is_exact():
     # The prefilter may only skip points that bounce_helix leaves untouched: on random points
     # around the tube (many inside it) both give bit-identical results, and it skips most points.
-    from fem_flag.fem.points import bounce_helix
     from fem_flag.cases import helix_candidates
+    from fem_flag.fem.points import bounce_helix
 
     phi = 0.27 * math.pi
     alpha, R, rf = math.cos(phi), math.sin(phi), 0.1

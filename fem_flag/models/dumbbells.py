@@ -26,6 +26,7 @@ from fem_flag.operations import March, Operation, ProgressBar, Window
 from fem_flag.polymer.engine import CoupledEngine, CoupledSetup, CoupledState
 from fem_flag.polymer.params import PolymerParams
 from fem_flag.polymer.stress import MeshStructure, helical_bins
+from fem_flag.scene import TimeSpec
 from fem_flag.stats import quasi_steady
 
 from .base import ModelOutput
@@ -70,6 +71,18 @@ def normalise(series: dict, newt: dict) -> dict:
             if key + "_eq" in out:
                 out[cv] = (out[key] - out[key + "_eq"]) / newt[ref]
     return out
+
+
+def params_from_scene(scene) -> PolymerParams:
+    """The dumbbell parameters of a validated scene: ``scene.polymer`` and ``scene.time`` (the
+    :class:`~fem_flag.scene.TimeSpec` defaults if the scene has no ``[time]``).  The scene applied
+    the same value rules (:func:`fem_flag.polymer.params.first_violation`) when it was loaded."""
+    ps = scene.polymer
+    ts = scene.time if scene.time is not None else TimeSpec()
+    return PolymerParams(model=ps.model, De=ps.De, Gd=ps.Gd, gamma=ps.gamma, b=ps.b, dumbbells=ps.dumbbells,
+                         seed=ps.seed, dt=ts.dt, t_end=ts.t_end, region_radius=ps.region_radius,
+                         iterations=ps.iterations, checkpoint_every=ps.checkpoint_every,
+                         control_variate=ps.control_variate, self_exclusion=ps.self_exclusion)
 
 
 def params_meta(params: PolymerParams) -> dict:
@@ -223,7 +236,7 @@ class DumbbellModel:
     name = "dumbbells"
 
     def run(self, scene, case, bm, timings: dict, operations=(), restart: dict | None = None) -> ModelOutput:
-        params = PolymerParams.from_scene(scene)
+        params = params_from_scene(scene)
         setup = case.coupled_setup(scene, bm, solver_kind=scene.flow.solver, region_radius=params.region_radius)
         timings.update({k: v for k, v in setup.info["timings"].items() if k != "mesh"})
         sampler = StructureSampler(setup, params, case.helical_structure(scene), scene.output.bin_size)

@@ -147,29 +147,6 @@ class PolymerParams:
             name, rule = bad
             raise ValueError(f"PolymerParams.{name} = {getattr(self, name)!r}: must be {rule}")
 
-    @classmethod
-    def from_scene(cls, scene) -> PolymerParams:
-        """The parameters of a dumbbell scene: ``scene.polymer`` and ``scene.time`` (the
-        :class:`fem_flag.scene.TimeSpec` defaults if the scene has no ``[time]``).
-
-        Parameters
-        ----------
-        scene : fem_flag.scene.Scene
-            A validated scene with ``polymer.model`` 'hookean' or 'fene'.
-
-        Returns
-        -------
-        PolymerParams
-        """
-        from fem_flag.scene import TimeSpec
-
-        ps = scene.polymer
-        ts = scene.time if scene.time is not None else TimeSpec()
-        return cls(model=ps.model, De=ps.De, Gd=ps.Gd, gamma=ps.gamma, b=ps.b, dumbbells=ps.dumbbells,
-                   seed=ps.seed, dt=ts.dt, t_end=ts.t_end, region_radius=ps.region_radius,
-                   iterations=ps.iterations, checkpoint_every=ps.checkpoint_every,
-                   control_variate=ps.control_variate, self_exclusion=ps.self_exclusion)
-
     @property
     def n_steps(self) -> int:
         """Number of steps, round(t_end/dt)."""
