@@ -6,9 +6,13 @@ module doc of :mod:`regression.cases` says why).
 Tolerances: Newtonian observables 1e-10 relative (the same operator, factorisation and solve;
 the direct solver's round-off is ~1e-14, so 1e-10 leaves room only for a change in the summation
 order of assembly).  Seeded dumbbell and Oldroyd-B runs: 1e-12 relative on every observable and
-series entry.  They are bit-identical when the arithmetic is unchanged; the merged dumbbell step
-sums the load block by block for every number of fixed-point iterations, where the old
-whole-ensemble path summed it in one pass, which changes round-off only.
+series entry.  The dumbbell runs are bit-identical (the merged step sums the load block by block
+for every number of fixed-point iterations; with the cases' 500 dumbbells there is one block, as in
+the old whole-ensemble pass).  The Oldroyd-B stress form is not bit-reproducible from one fresh
+process to the next even with unchanged code: its threaded stress solve varied by up to 3e-14
+relative between runs of the code before the redesign; the shared penalty torque now uses the
+Newtonian core's summation order in 3-D, which moved the stress-form series by up to 4.5e-14 and
+the sheet's by 7e-16.  1e-12 bounds both with a margin of twenty.
 """
 
 from __future__ import annotations
