@@ -25,14 +25,47 @@ is U = 1 + a(ε), a the uniform flow at infinity (U > 0: the sheet moves against
 the wave).
 
 Run:  python studies/sheet_series.py [max order, default 6]   (needs sympy: pip install '.[studies]')
+
+From a test or a notebook: ``main(**SMALL)`` carries the series to O(ε⁴) only (seconds).
 """
 
+# %% [markdown]
+# ## Parameters
+# Every knob of the derivation; `main(**overrides)` and the command line override them.
+
+# %%
 from __future__ import annotations
 
 import sys
+from types import SimpleNamespace
 
 import sympy as sp
 
+max_order = 6  # highest power K of ε = b k carried [-]; the ε⁴ checks need K ≥ 4
+kinematics = ("transverse", "inextensible")  # the material-point kinematics compared; the checks need both
+full = True  # the settings the checks were written for (each check applies where its order is reached)
+
+PARAMETERS = ("max_order", "kinematics", "full")
+# small settings for a quick run (tests): O(ε⁴), which still reaches every check
+SMALL = {"max_order": 4, "full": False}
+
+
+def settings(**overrides) -> SimpleNamespace:
+    """The Parameters above with ``overrides`` applied (an unknown name is an error)."""
+    unknown = set(overrides) - set(PARAMETERS)
+    if unknown:
+        raise TypeError(f"unknown parameters: {sorted(unknown)}")
+    return SimpleNamespace(**{**{k: globals()[k] for k in PARAMETERS}, **overrides})
+
+
+# %% [markdown]
+# ## Problem
+# The one-sided Stokes flow above the sheet y = ε sin x in the wave frame, expanded in ε as in
+# the docstring; each order is a linear system for the stream-function coefficients.  Reference:
+# Taylor's leading order ε²/2, vanishing odd orders, Taylor's −19/32 ε⁴ for the inextensible
+# sheet, and the transverse series tabulated in `fem_flag.analytic.sheet`.
+
+# %%
 EPS, X, Y, Z = sp.symbols("eps x y z")
 
 
@@ -101,15 +134,25 @@ def swimming_speed(kinematics: str, K: int = 6):
     return sp.expand(1 + sum(ak * EPS**k for k, ak in enumerate(a)))
 
 
-if __name__ == "__main__":
-    K = int(sys.argv[1]) if len(sys.argv) > 1 else 6
+# %% [markdown]
+# ## Run
+
+# %%
+def run(p: SimpleNamespace) -> dict:
     series = {}
-    for kin in ("transverse", "inextensible"):
-        U = swimming_speed(kin, K)
+    for kin in p.kinematics:
+        U = swimming_speed(kin, p.max_order)
         series[kin] = U
         print(f"{kin:>12}: U/c = {U}    U/(ε²c/2) = {sp.expand(U / (EPS**2 / 2))}")
+    return series
 
-    # --- checks --------------------------------------------------------------
+
+# %% [markdown]
+# ## Checks
+
+# %%
+def checks(series: dict, p: SimpleNamespace) -> None:
+    K = p.max_order
     half = sp.Rational(1, 2)
     for kin, U in series.items():
         assert U.coeff(EPS, 2) == half, (kin, "leading order is Taylor's ε²/2")
@@ -123,3 +166,15 @@ if __name__ == "__main__":
                if 2 * j <= K]
         assert [sp.Rational(c) for c in TRANSVERSE_SERIES[: len(got)]] == got, (got, TRANSVERSE_SERIES)
     print("checks passed")
+
+
+def main(**overrides) -> dict:
+    """Derive the series with the Parameters overridden; returns {kinematics: U(ε)} after the checks."""
+    p = settings(**overrides)
+    series = run(p)
+    checks(series, p)
+    return series
+
+
+if __name__ == "__main__":
+    main(**({"max_order": int(sys.argv[1])} if len(sys.argv) > 1 else {}))
