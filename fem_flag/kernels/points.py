@@ -1,5 +1,9 @@
 """Numba kernels for particles on a simplicial FE mesh.
 
+(Over 600 lines because every particle kernel, 2-D and 3-D, lives here: they share the
+barycentric and bucket helpers that numba inlines, and the numerical core keeps its numba code in
+``fem_flag/kernels`` alone.)
+
 Point location (uniform background grid of cell buckets + barycentric test, warm start by a
 neighbour walk), P1/P2 evaluation of scalar/vector nodal fields and of their gradients at points,
 spreading (the exact transpose of evaluation), periodic wrap, minimum-image connector, mirror
