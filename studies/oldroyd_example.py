@@ -103,7 +103,8 @@ def run(p: SimpleNamespace) -> dict:
     torque = solver.torque("cylinder")
     print("max τ_xx =", tau[0, 0].max(), " torque on cylinder ≈", torque)
     return {"K_stokes": K_stokes, "history": history, "steady_steps": n, "K": K, "torque": torque,
-            "max_tau_xx": float(tau[0, 0].max()), "min_eig": solver.min_conformation_eigenvalue()}
+            "max_tau_xx": float(tau[0, 0].max()), "min_eig": solver.min_conformation_eigenvalue(),
+            "shapes": {"u": u.shape, "p": pr.shape, "tau": tau.shape}}
 
 
 # %% [markdown]

@@ -32,6 +32,7 @@ dt = 0.2, 0.1, 0.05 to t = 1 (about a minute).
 import argparse
 import json
 import math
+from pathlib import Path
 from types import SimpleNamespace
 
 import numpy as np
@@ -111,7 +112,7 @@ def run_study(p: SimpleNamespace) -> dict:
         print(f"{q}: final {', '.join(f'{x:.6f}' for x in v)}; order {order:.2f}; dt→0 {limit:.6f}; "
               f"errors {', '.join(f'{e:.1e}' for e in err)}; transient max |Δ| vs dt {trans[0]:.1e}, {trans[1]:.1e}; "
               f"dt for 1e-3: {dt_1e3:.3g}")
-    print(json.dumps(report, default=float))
+    print(json.dumps(report, default=lambda x: str(x) if isinstance(x, (str, Path)) else float(x)))
     return report
 
 
