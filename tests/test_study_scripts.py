@@ -1,0 +1,110 @@
+"""Each literate study script in studies/ runs its cells with its small settings and ends in its checks.
+
+The scripts are imported from their files (studies/ is not a package) and ``main(**SMALL)`` is
+called: coarse meshes, few steps, few dumbbells; the checks that hold only at the full settings
+are replaced there by weaker ones (see each script's Checks cell).  Here we assert on what
+``main`` returns.
+"""
+
+import importlib.util
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+STUDIES = Path(__file__).resolve().parents[1] / "studies"
+
+
+def load(name: str):
+    spec = importlib.util.spec_from_file_location(f"study_{name}", STUDIES / f"{name}.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def small_run(name: str, tmp_path, **extra) -> dict:
+    mod = load(name)
+    settings = dict(mod.SMALL, **extra)
+    assert settings["full"] is False  # the small settings say so, and the scripts skip full-only checks
+    if "cache_dir" in mod.PARAMETERS:
+        settings["cache_dir"] = tmp_path / "meshes"
+    if name in ("bd_vs_oldroyd", "sheet_oldroyd"):  # their out is a directory: exercise the writers
+        settings["out"] = tmp_path / "out"
+    return mod.main(**settings)
+
+
+def check_bacterium_speed(r, tmp_path):
+    lam_c = r["Lambda_c"]
+    assert lam_c[6] < 1 < lam_c[20]  # enhancement by polymer needs enough wavelengths
+    assert all(np.all(c > 0) for c in r["curves"].values())  # the cell swims forward
+
+
+def check_newtonian_reference(r, tmp_path):
+    assert 0.9 < r["torque"] / r["torque_exact"] < 1.1
+    assert r["drag"] > r["drag_exact"]  # the walls raise the drag
+    assert r["helix_U"] > 0 and r["helix_torque"] > 0
+
+
+def check_oldroyd_example(r, tmp_path):
+    assert r["K"] < r["K_stokes"]  # Wi = 0.3 lowers the drag below the Stokes value (132.4)
+    assert r["min_eig"] > 0
+
+
+def check_oldroyd_cylinder(r, tmp_path):
+    Ks = [row["K"] for row in r["rows"]]
+    assert all(np.isfinite(Ks)) and all(np.diff(Ks) < 0)
+    assert all(row["status"] == "steady" for row in r["rows"])
+
+
+def check_oldroyd_timestep(r, tmp_path):
+    for q in ("N_over_N0", "U_over_U0"):
+        assert abs(r[q]["observed_order"] - 1) < 0.5  # the log form's first-order splitting
+    assert r["N_over_N0"]["limit"] > 1  # polymer raises the torque
+
+
+def check_self_exclusion(r, tmp_path):
+    assert len(r["rows"]) == 4
+    assert all(math.isfinite(g) for g in r["gap_self_exclusion"] + r["gap_without"])
+
+
+def check_sheet_oldroyd(r, tmp_path):
+    for row in r["rows"]:
+        assert "breakdown" not in row and 0 < row["U_over_U_N"] < 1  # the polymer slows the sheet
+    assert (tmp_path / "out" / "sheet_oldroyd.json").stat().st_size > 0
+
+
+def check_sheet_series(r, tmp_path):
+    import sympy as sp
+
+    eps = sp.Symbol("eps")
+    assert r["inextensible"].coeff(eps, 4) == -sp.Rational(19, 32)  # Taylor (1951)
+    assert r["transverse"].coeff(eps, 2) == sp.Rational(1, 2)
+
+
+def check_variance_reduction(r, tmp_path):
+    row = r[0.5]
+    assert row["U_corr"] > 0.3 and row["N_over_N0_factor"] > 1  # the twins reduce the torque's variance
+
+
+def check_bd_vs_oldroyd(r, tmp_path):
+    (row,) = r["rows"]
+    assert "BD_blowup" not in row and row["OB"]["N_over_N0"] > 1
+    assert (tmp_path / "out" / "bd_vs_oldroyd.json").stat().st_size > 0
+    assert (tmp_path / "out" / "transients.png").stat().st_size > 0
+
+
+CHECKS = {name[len("check_"):]: f for name, f in globals().items() if name.startswith("check_")}
+
+
+def test_every_study_script_is_covered():
+    assert {p.stem for p in STUDIES.glob("*.py")} == set(CHECKS)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", sorted(CHECKS))
+def test_study_script_small_run(name, tmp_path):
+    if name == "sheet_series":
+        pytest.importorskip("sympy")
+    r = small_run(name, tmp_path)
+    CHECKS[name](r, tmp_path)
