@@ -2,11 +2,14 @@
 
     fem-flag scenes                         list the embedded scenes
     fem-flag run [SCENE] [--out DIR]        run a scene (default: helix-newtonian)
+                 [--resume] [--force]      continue a checkpointed run / overwrite an earlier one
     fem-flag study refine SCENE --levels N  mesh-refinement table (h_body halved per level)
     fem-flag study penalty SCENE --eps ...  penalty (ε) study with extrapolation
     fem-flag rheology --model M --wi WI     dumbbells in homogeneous shear/extension (no mesh)
 
-User errors (bad scene, bad option) print one line and exit with status 2.
+User errors (bad scene, bad option, an output directory that holds a run or cannot be written)
+print one line and exit with status 2; a named numerical stop exits with 3; SIGINT/SIGTERM during
+a time loop write a final checkpoint and exit with 130/143.
 """
 
 from __future__ import annotations
@@ -47,6 +50,16 @@ def _scene(args):
     return scene.with_updates(**overrides) if overrides else scene
 
 
+def _resume_hint(args) -> str:
+    """The command that continues an interrupted ``run``."""
+    words = ["fem-flag", "run", str(getattr(args, "scene", DEFAULT_SCENE))]
+    words += [f"--set {item}" for item in (getattr(args, "set", None) or [])]
+    out = getattr(args, "out_dir", None) or getattr(args, "out", None)
+    if out:
+        words += ["--out", str(out)]
+    return " ".join(words + ["--resume"])
+
+
 def cmd_scenes(args) -> int:
     for name, desc in embedded_scenes().items():
         mark = " (default)" if name == DEFAULT_SCENE else ""
@@ -59,7 +72,8 @@ def cmd_run(args) -> int:
 
     scene = _scene(args)
     out = Path(args.out) if args.out else Path("results") / scene.name
-    res = run(scene, out=out)
+    args.out_dir = out
+    res = run(scene, out=out, resume=args.resume, force=args.force)
     print(json.dumps({"observables": res.observables, "mesh": res.mesh_info, "timings": res.timings}, indent=2))
     print(f"results written to {out}/results.json", file=sys.stderr)
     return 0
@@ -141,6 +155,10 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("scene", nargs="?", default=DEFAULT_SCENE, help="TOML path or embedded scene name")
     r.add_argument("--out", help="output directory (default results/<scene name>)")
     r.add_argument("--set", action="append", metavar="SECTION.KEY=VALUE", help="override a scene key")
+    r.add_argument("--resume", action="store_true",
+                   help="continue the run in --out from its checkpoint.h5 (only time.t_end and [output] may change)")
+    r.add_argument("--force", action="store_true",
+                   help="overwrite an earlier run in --out, and factorise even above the memory estimate")
     r.set_defaults(func=cmd_run)
 
     st = sub.add_parser("study", help="refinement or penalty study")
@@ -175,16 +193,27 @@ def main(argv: list[str] | None = None) -> int:
         format="%(asctime)s %(name)s: %(message)s",
         datefmt="%H:%M:%S",
     )
-    from .errors import PolymerBlowUp
+    from .errors import Interrupted, PolymerBlowUp
+    from .runner import OutputError
 
     try:
         return args.func(args)
-    except SceneError as err:
+    except (SceneError, OutputError) as err:
         print(f"fem-flag: error: {err}", file=sys.stderr)
         return 2
+    except Interrupted as err:  # a signal: the state after the last complete step is kept
+        print(f"fem-flag: {err}; resume with: {_resume_hint(args)}", file=sys.stderr)
+        return 128 + err.signum
     except PolymerBlowUp as err:  # a named physical/numerical stop, not a crash
         print(f"fem-flag: stopped: {err}", file=sys.stderr)
         return 3
+    except KeyboardInterrupt:  # Ctrl-C outside a time loop (meshing, a Newtonian solve): nothing to keep
+        print("fem-flag: interrupted", file=sys.stderr)
+        return 130
+    except OSError as err:  # an output that cannot be written (disk full, permissions): one line
+        print(f"fem-flag: error: cannot write {err.filename or 'an output file'}: {err.strerror or err}",
+              file=sys.stderr)
+        return 2
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -33,3 +33,22 @@ class PolymerBlowUp(RuntimeError):
         if self.checkpoint is not None:
             msg += f" (last good checkpoint: {self.checkpoint})"
         return msg
+
+
+class Interrupted(PolymerBlowUp):
+    """The run was stopped by a signal (SIGINT, SIGTERM) after a complete step: a final checkpoint
+    and the partial results are written and the run can be resumed.  ``signum`` is the signal;
+    the CLI exits with 128 + signum (130, 143)."""
+
+    def __init__(self, step: int, signum: int, checkpoint: Path | None = None):
+        import signal
+
+        self.signum = int(signum)
+        name = signal.Signals(self.signum).name
+        super().__init__(step, f"interrupted by {name}", checkpoint=checkpoint)
+
+    def __str__(self) -> str:
+        msg = f"{self.reason} after step {self.step}"
+        if self.checkpoint is not None:
+            msg += f" (checkpoint: {self.checkpoint})"
+        return msg

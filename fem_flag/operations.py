@@ -14,13 +14,15 @@ numerical core never writes a file or draws anything.
 from __future__ import annotations
 
 import logging
+import signal
 import sys
+import threading
 
-from .errors import PolymerBlowUp
+from .errors import Interrupted, PolymerBlowUp
 
 logger = logging.getLogger(__name__)
 
-__all__ = ["Trigger", "Periodic", "Window", "Operation", "ProgressBar", "March"]
+__all__ = ["Trigger", "Periodic", "Window", "Operation", "ProgressBar", "SignalStop", "March"]
 
 
 class Trigger:
@@ -92,6 +94,41 @@ class ProgressBar(Operation):
     def close(self, march):
         if self.bar is not None:
             self.bar.close()
+
+
+class SignalStop(Operation):
+    """Turn SIGINT and SIGTERM into a clean stop after the current step.
+
+    While the loop runs, the handlers only record the signal; after the step in progress has
+    finished (the state is consistent) :class:`~fem_flag.errors.Interrupted` is raised, so the
+    other operations' ``failed`` hooks write a final checkpoint and the partial results.  A second
+    signal while stopping is ignored.  Outside the main thread nothing is installed.
+    """
+
+    SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+    def __init__(self):
+        self.received: int | None = None
+        self._previous: dict = {}
+
+    def _handle(self, signum, frame):
+        if self.received is None:
+            logger.warning("%s received: stopping after this step", signal.Signals(signum).name)
+            self.received = signum
+
+    def start(self, march):
+        if threading.current_thread() is threading.main_thread():
+            for s in self.SIGNALS:
+                self._previous[s] = signal.signal(s, self._handle)
+
+    def act(self, march):
+        if self.received is not None:
+            raise Interrupted(march.stepper.step, self.received)
+
+    def close(self, march):
+        for s, h in self._previous.items():
+            signal.signal(s, h)
+        self._previous.clear()
 
 
 class March:

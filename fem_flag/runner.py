@@ -10,6 +10,7 @@ dumbbell set-up (studies, tests, benchmarks) with the same checkpoint writer.
 from __future__ import annotations
 
 import logging
+import tempfile
 import time
 from pathlib import Path
 
@@ -19,18 +20,85 @@ from .io.results import vertex_fields, write_json, write_structure, write_vtu
 from .io.writers import BreakdownWriter, CheckpointWriter
 from .models import CoupledResult, simulate
 from .models.dumbbells import OnStep
-from .operations import Operation
+from .operations import Operation, SignalStop
 from .scene import Scene, load_scene
 
 logger = logging.getLogger(__name__)
 
-__all__ = ["run", "simulate_coupled", "write_outputs"]
+__all__ = ["run", "simulate_coupled", "write_outputs", "OutputError", "prepare_output", "read_resume"]
 
 #: Structure-map PNGs of a dumbbell helix run: binned key -> colour-bar label.
 STRUCTURE_LABELS = {"trace": "tr(tau_p)", "n1": "tau_tt - tau_rr", "density": "n / n_p"}
 
 
-def run(scene: Scene | str | Path, out: Path | str | None = None, cache_dir: Path | None = None) -> RunResult:
+class OutputError(ValueError):
+    """The output directory cannot be used as asked (one line for the user; CLI exit status 2)."""
+
+
+#: Files whose presence marks an output directory as holding an earlier run.
+RUN_FILES = ("results.json", "checkpoint.h5", "results.partial.json", "breakdown.json")
+
+def prepare_output(out: Path, resume: bool, force: bool) -> None:
+    """Refuse to overwrite an earlier run unless asked; check the directory can be written.
+
+    Raises
+    ------
+    OutputError
+        One line: the directory holds results (say how to resume or force), or it cannot be
+        written (permissions, a full disk, a file in the way).
+    """
+    out = Path(out)
+    held = [f for f in RUN_FILES if (out / f).exists()]
+    if resume and not (out / "checkpoint.h5").exists():
+        raise OutputError(f"--resume: {out} holds no checkpoint.h5 to continue from")
+    if held and not (resume or force):
+        raise OutputError(f"{out} holds an earlier run ({', '.join(held)}): --resume continues it, "
+                          f"--force overwrites it")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        with tempfile.NamedTemporaryFile(dir=out, prefix=".write-test-"):
+            pass
+    except OSError as err:
+        raise OutputError(f"cannot write to the output directory {out}: {err.strerror or err}") from None
+
+
+def _differences(a, b, where: str = "") -> list[str]:
+    """Dotted keys at which two scene dicts differ."""
+    if isinstance(a, dict) and isinstance(b, dict):
+        return [d for k in sorted(set(a) | set(b)) for d in _differences(a.get(k), b.get(k), f"{where}.{k}".lstrip("."))]
+    return [] if a == b else [where]
+
+
+def read_resume(out: Path, scene: Scene) -> dict:
+    """The checkpoint of ``out`` for a resumed run of ``scene``; refuses a different scene.
+
+    Raises
+    ------
+    OutputError
+        The checkpoint is unreadable or corrupt, or was written by a scene that differs from
+        ``scene`` in anything but ``time.t_end`` and the ``[output]`` keys.
+    """
+    path = Path(out) / "checkpoint.h5"
+    try:
+        ck = read_checkpoint(path)
+    except (OSError, ValueError) as err:
+        raise OutputError(f"--resume: {err}") from None
+    stored = ck["meta"].get("scene")
+    if stored is None:
+        raise OutputError(f"--resume: {path} records no scene: it was not written by fem-flag run")
+    diff = [d for d in _differences(stored, scene.to_dict())
+            if not (d == "time.t_end" or d.startswith("output.") or d == "output")]
+    if diff:
+        raise OutputError(f"--resume: {path} was written by a different scene ({', '.join(diff[:3])} differ); "
+                          "only time.t_end and [output] keys may change")
+    if ck.get("rng_state") is not None:
+        ck["rng"] = restore_generator(ck["rng_state"])
+    ck["path"] = path
+    return ck
+
+
+def run(scene: Scene | str | Path, out: Path | str | None = None, cache_dir: Path | None = None,
+        resume: bool = False, force: bool = True) -> RunResult:
     """Run a scene and, when ``out`` is given, write results.json, VTU and PNG there.
 
     Parameters
@@ -38,18 +106,33 @@ def run(scene: Scene | str | Path, out: Path | str | None = None, cache_dir: Pat
     scene : Scene, path or embedded scene name
     out : directory for outputs (created); ``None`` writes nothing.
     cache_dir : mesh cache directory (default: the repository's ``meshes/``).
+    resume : continue the run whose checkpoint is ``out/checkpoint.h5`` (same scene but for
+        ``time.t_end`` and ``[output]``); the result equals an uninterrupted run's.
+    force : overwrite an earlier run in ``out`` (the default from Python; the command line refuses
+        unless ``--force`` is given).
+
+    Unsteady runs stop cleanly on SIGINT/SIGTERM after the step in progress: with ``out`` a final
+    checkpoint and ``results.partial.json`` are written, and :class:`~fem_flag.errors.Interrupted`
+    is raised.
     """
     if not isinstance(scene, Scene):
         scene = load_scene(scene)
     t_start = time.perf_counter()
-    ops: list[Operation] = []
+    ops: list[Operation] = [SignalStop()]
+    restart = None
     if out is not None:
         out = Path(out)
+        prepare_output(out, resume, force)
+        if resume:
+            restart = read_resume(out, scene)
         ops.append(BreakdownWriter(out / "breakdown.json"))
-        if scene.polymer.checkpoint_every:
-            out.mkdir(parents=True, exist_ok=True)
-            ops.append(CheckpointWriter(out / "checkpoint.h5", scene.polymer.checkpoint_every))
-    result = Driver(scene, cache_dir=cache_dir).run(operations=ops)
+        ops.append(CheckpointWriter(out / "checkpoint.h5", scene.polymer.checkpoint_every,
+                                    existing=out / "checkpoint.h5" if resume else None, scene=scene,
+                                    partial=out / "results.partial.json",
+                                    at_end=bool(scene.polymer.checkpoint_every)))
+    elif resume:
+        raise OutputError("--resume needs --out DIR (the directory of the run to continue)")
+    result = Driver(scene, cache_dir=cache_dir).run(operations=ops, **({"restart": restart} if restart else {}))
     if out is not None:
         t0 = time.perf_counter()
         write_outputs(result, out)
@@ -57,6 +140,9 @@ def run(scene: Scene | str | Path, out: Path | str | None = None, cache_dir: Pat
     result.timings["total"] = time.perf_counter() - t_start
     if out is not None:
         write_json(result.to_dict(), out / "results.json")
+        partial = out / "results.partial.json"
+        if partial.exists():
+            partial.unlink()
     return result
 
 

@@ -221,10 +221,10 @@ class PolymerSpec(_Strict):
         if self.model == "oldroyd-b":
             if self.De is None:
                 raise ValueError("polymer.De is required for polymer.model = 'oldroyd-b'")
-            extra = set_keys - {"De", "gamma", "log_conformation"}
+            extra = set_keys - {"De", "gamma", "log_conformation", "checkpoint_every"}
             if extra:
                 raise ValueError(f"polymer.{sorted(extra)[0]}: not a parameter of the Oldroyd-B continuum "
-                                 "(it takes De, gamma and log_conformation)")
+                                 "(it takes De, gamma, log_conformation and checkpoint_every)")
             _check_rules("polymer", {"De": self.De, "gamma": self.gamma})
             return self
         if "log_conformation" in set_keys:

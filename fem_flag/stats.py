@@ -1,7 +1,9 @@
 """Statistics of correlated time series: integrated autocorrelation time, the mean with its
 standard error, and quasi-steady means over the end of a run.
 
-Used by both unsteady paths (dumbbells and Oldroyd-B); plain numpy, no physics.
+Used by both unsteady paths (dumbbells and Oldroyd-B); plain numpy, no physics.  An error that
+cannot be estimated (fewer than 4 samples, non-finite values) is ``None`` with a ``se_reason``
+beside it, so that results files never carry NaN.
 """
 
 from __future__ import annotations
@@ -46,17 +48,16 @@ def mean_and_error(x, min_eff: float = 30.0) -> dict:
     shorter than the correlation time, which is of order λ_H for the torque: they were used here
     before and underestimated the error several-fold.)"""
     x = np.asarray(x, dtype=float)
-    if x.size < 4:
-        return {"mean": float(x.mean()) if x.size else float("nan"), "se": float("nan"),
-                "tau_int": float("nan"), "n_eff": 0.0, "reliable": False}
+    if x.size < 4 or not np.all(np.isfinite(x)):
+        # an error that cannot be estimated is None (null in JSON) with the reason beside it
+        reason = (f"too few samples in the window ({x.size} < 4)" if x.size < 4
+                  else "non-finite values in the window")
+        mean = float(x.mean()) if x.size and np.all(np.isfinite(x)) else None
+        return {"mean": mean, "se": None, "tau_int": None, "n_eff": 0.0, "reliable": False, "se_reason": reason}
     tau = autocorrelation_time(x)
     se = math.sqrt(tau * float(x.var(ddof=1)) / x.size)
     n_eff = x.size / tau
     return {"mean": float(x.mean()), "se": se, "tau_int": tau, "n_eff": n_eff, "reliable": bool(n_eff >= min_eff)}
-
-
-# ------------------------------------------------------------------------------------------------
-# Run
 
 
 def quasi_steady(series: dict, window: float = 0.5) -> dict:
@@ -65,7 +66,7 @@ def quasi_steady(series: dict, window: float = 0.5) -> dict:
     ``reliable``."""
     t = np.asarray(series["t"])
     n0 = int(math.floor((1.0 - window) * t.size))
-    out = {"window": [float(t[n0]) if t.size else float("nan"), float(t[-1]) if t.size else float("nan")],
+    out = {"window": [float(t[n0]), float(t[-1])] if t.size else None,
            "window_fraction": window, "samples": int(t.size - n0), "error_method": "autocorrelation time (Sokal)"}
     for k, v in series.items():
         if k == "t":

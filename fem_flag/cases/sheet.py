@@ -77,7 +77,9 @@ class SheetCase(Case):
         UN = float(newt.free_velocity)
         UT = taylor_speed(g.amplitude, order=6)
         obs = {"U_N": UN, "U_taylor": UT, "U_taylor_eps2": taylor_speed(g.amplitude),
-               "U_N_over_taylor": UN / UT if g.amplitude > 0 else float("nan")}
+               "U_N_over_taylor": UN / UT if g.amplitude > 0 else None}
+        if g.amplitude <= 0:
+            obs["U_N_over_taylor_reason"] = "a flat sheet does not swim: the ratio to Taylor's U = 0 is undefined"
         return newt, obs
 
     def solve_newtonian(self, scene, bm, timings: dict) -> NewtonianSolution:

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import json
 import logging
+import math
 import os
 import tempfile
 from pathlib import Path
@@ -26,14 +27,41 @@ def _default(o):
     raise TypeError(f"not JSON serialisable: {type(o)}")
 
 
+def finite(obj, where: str = "", replaced: list | None = None):
+    """``obj`` with every NaN/±Inf (float, numpy scalar or array entry) replaced by ``None``;
+    the dotted paths of the replacements are appended to ``replaced``."""
+    if isinstance(obj, dict):
+        return {k: finite(v, f"{where}.{k}" if where else str(k), replaced) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [finite(v, f"{where}[{i}]", replaced) for i, v in enumerate(obj)]
+    if isinstance(obj, np.ndarray):
+        return finite(obj.tolist(), where, replaced)
+    if isinstance(obj, np.generic):
+        obj = obj.item()
+    if isinstance(obj, float) and not math.isfinite(obj):
+        if replaced is not None:
+            replaced.append(where)
+        return None
+    return obj
+
+
 def write_json(data: dict, path: Path) -> Path:
-    """Write JSON atomically (temp file + rename): a crash never leaves half a file."""
+    """Write strict JSON atomically (temp file, fsync, rename): a crash never leaves half a file,
+    and no NaN or Infinity is ever written — a non-finite number becomes ``null`` (logged; the
+    producers put the reason beside the quantities they cannot estimate)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
+    replaced: list = []
+    data = finite(data, "", replaced)
+    if replaced:
+        logger.warning("%s: non-finite values written as null: %s", path.name, ", ".join(replaced[:10])
+                       + (f" (+{len(replaced) - 10} more)" if len(replaced) > 10 else ""))
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
     with os.fdopen(fd, "w") as f:
-        json.dump(data, f, indent=2, default=_default)
+        json.dump(data, f, indent=2, default=_default, allow_nan=False)
         f.write("\n")
+        f.flush()
+        os.fsync(f.fileno())
     os.chmod(tmp, 0o644)
     os.replace(tmp, path)
     return path

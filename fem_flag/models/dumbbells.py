@@ -220,6 +220,32 @@ class StructureSampler(Operation):
             self.acc[k] = v if k == "edges" else self.acc.get(k, 0.0) + v
         self.acc.setdefault("times", []).append(t)
 
+    state_name = "structure"
+
+    def checkpoint_state(self) -> dict:
+        """The sums so far, for a checkpoint (a resumed run then averages the same snapshots)."""
+        m = self.on_mesh
+        out = {"mesh_sums": m.sums, "mesh_snapshots": m.snapshots, "mesh_times": np.asarray(m.times, dtype=float)}
+        if m._cells is not None:
+            out["mesh_cells"] = m._cells
+        for k, v in self.acc.items():
+            out[f"bins_{k}"] = np.asarray(v, dtype=float) if k == "times" else v
+        return out
+
+    def restore(self, state: dict) -> None:
+        """Continue from :meth:`checkpoint_state` (keys without the ``structure.`` prefix)."""
+        m = self.on_mesh
+        if "mesh_sums" not in state:
+            return
+        m.sums = np.array(state["mesh_sums"], dtype=float)
+        m.snapshots = int(state["mesh_snapshots"])
+        m.times = [float(t) for t in np.atleast_1d(state["mesh_times"])]
+        m._cells = np.array(state["mesh_cells"]) if "mesh_cells" in state else None
+        for k, v in state.items():
+            if k.startswith("bins_"):
+                name = k[5:]
+                self.acc[name] = [float(t) for t in np.atleast_1d(v)] if name == "times" else np.array(v)
+
     def structure(self) -> dict | None:
         """The binned maps averaged over the snapshots, or None."""
         if not self.acc:
@@ -240,6 +266,9 @@ class DumbbellModel:
         setup = case.coupled_setup(scene, bm, solver_kind=scene.flow.solver, region_radius=params.region_radius)
         timings.update({k: v for k, v in setup.info["timings"].items() if k != "mesh"})
         sampler = StructureSampler(setup, params, case.helical_structure(scene), scene.output.bin_size)
+        if restart is not None:
+            prefix = sampler.state_name + "."
+            sampler.restore({k[len(prefix):]: v for k, v in restart["state"].items() if k.startswith(prefix)})
         t0 = time.perf_counter()
         res = simulate(setup, params, operations=[sampler, *operations], restart=restart)
         timings["time_loop"] = time.perf_counter() - t0
@@ -269,6 +298,8 @@ def observables(res: CoupledResult) -> dict:
         if key in qs:
             obs[name] = qs[key]["mean"]
             obs[name + "_se"] = qs[key]["se"]
+            if qs[key]["se"] is None:
+                obs[name + "_se_reason"] = qs[key]["se_reason"]
             if not qs[key]["reliable"]:
                 obs.setdefault("unreliable_errors", []).append(name)
     obs["averaging_window"] = qs["window"]

@@ -96,6 +96,8 @@ class OldroydModel:
             if k in qs:
                 obs[k] = qs[k]["mean"]
                 obs[k + "_se"] = qs[k]["se"]  # time fluctuation of a deterministic run: ~0 once steady
+                if qs[k]["se"] is None:
+                    obs[k + "_se_reason"] = qs[k]["se_reason"]
         obs.update(plan.extra)
         obs["averaging_window"] = qs["window"]
         obs["min_conformation_eigenvalue"] = float(series["min_eigenvalue"].min())
