@@ -193,7 +193,7 @@ def main(argv: list[str] | None = None) -> int:
         format="%(asctime)s %(name)s: %(message)s",
         datefmt="%H:%M:%S",
     )
-    from .errors import Interrupted, PolymerBlowUp
+    from .errors import Interrupted, RunStopped
     from .runner import OutputError
 
     try:
@@ -204,7 +204,7 @@ def main(argv: list[str] | None = None) -> int:
     except Interrupted as err:  # a signal: the state after the last complete step is kept
         print(f"fem-flag: {err}; resume with: {_resume_hint(args)}", file=sys.stderr)
         return 128 + err.signum
-    except PolymerBlowUp as err:  # a named physical/numerical stop, not a crash
+    except RunStopped as err:  # a named physical/numerical stop, not a crash
         print(f"fem-flag: stopped: {err}", file=sys.stderr)
         return 3
     except KeyboardInterrupt:  # Ctrl-C outside a time loop (meshing, a Newtonian solve): nothing to keep

@@ -5,8 +5,9 @@ from __future__ import annotations
 from pathlib import Path
 
 
-class PolymerBlowUp(RuntimeError):
-    """The polymer state became invalid: a named stop of an unsteady run (CLI exit status 3).
+class RunStopped(RuntimeError):
+    """A named stop of a run: the state became invalid (CLI exit status 3) or a signal asked the
+    run to stop (:class:`Interrupted`).
 
     Attributes
     ----------
@@ -29,13 +30,25 @@ class PolymerBlowUp(RuntimeError):
         super().__init__(self.reason)
 
     def __str__(self) -> str:
-        msg = f"polymer blow-up at step {self.step}: {self.reason}"
+        msg = f"stopped at step {self.step}: {self.reason}"
         if self.checkpoint is not None:
             msg += f" (last good checkpoint: {self.checkpoint})"
         return msg
 
 
-class Interrupted(PolymerBlowUp):
+class PolymerBlowUp(RunStopped):
+    """The polymer state became invalid (non-finite, a connector beyond the period, a runaway
+    observable, lost positive definiteness of the conformation)."""
+
+    def __str__(self) -> str:
+        return "polymer blow-up" + super().__str__()[len("stopped"):]
+
+
+class NonFiniteResult(RunStopped):
+    """A solve produced a non-finite observable (a Newtonian scene: step 0)."""
+
+
+class Interrupted(RunStopped):
     """The run was stopped by a signal (SIGINT, SIGTERM) after a complete step: a final checkpoint
     and the partial results are written and the run can be resumed.  ``signum`` is the signal;
     the CLI exits with 128 + signum (130, 143)."""

@@ -5,7 +5,7 @@ In the manner of HOOMD-blue's writers and updaters: an :class:`Operation` carrie
 advances a *stepper* (an object with ``done()``, ``advance() -> (t, observables)``, ``step`` and
 ``n_steps``; the dumbbell engine and the Oldroyd-B solver each have one in
 :mod:`fem_flag.models`).  The loop records every step's observables in ``series`` and then fires
-the operations whose trigger is true; on a :class:`~fem_flag.errors.PolymerBlowUp` it lets every
+the operations whose trigger is true; on a :class:`~fem_flag.errors.RunStopped` (a blow-up or a signal) it lets every
 operation see the failure (a breakdown report, the last checkpoint's name) before re-raising.
 Progress bars, checkpoints, structure sampling and breakdown reports are operations; the
 numerical core never writes a file or draws anything.
@@ -18,7 +18,7 @@ import signal
 import sys
 import threading
 
-from .errors import Interrupted, PolymerBlowUp
+from .errors import Interrupted, RunStopped
 
 logger = logging.getLogger(__name__)
 
@@ -65,7 +65,7 @@ class Operation:
     def act(self, march: "March") -> None:
         """After a step on which ``trigger`` is true."""
 
-    def failed(self, march: "March", error: PolymerBlowUp) -> None:
+    def failed(self, march: "March", error: RunStopped) -> None:
         """The run stopped with ``error`` (a named reason); keep what can be kept."""
 
     def close(self, march: "March") -> None:
@@ -154,7 +154,7 @@ class March:
         return self.stepper.step
 
     def run(self) -> dict:
-        """Run to the end; return ``series``.  A :class:`PolymerBlowUp` is re-raised after every
+        """Run to the end; return ``series``.  A :class:`RunStopped` is re-raised after every
         operation's ``failed`` hook."""
         ops = self.operations
         for op in ops:
@@ -168,7 +168,7 @@ class March:
                 for op in ops:
                     if op.trigger(self.stepper.step):
                         op.act(self)
-        except PolymerBlowUp as err:
+        except RunStopped as err:
             for op in ops:
                 op.failed(self, err)
             raise
