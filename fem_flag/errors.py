@@ -33,3 +33,23 @@ class PolymerBlowUp(RuntimeError):
         if self.checkpoint is not None:
             msg += f" (last good checkpoint: {self.checkpoint})"
         return msg
+
+
+class ResourceError(RuntimeError):
+    """A run would need more of a resource (memory) than the machine has: refused before trying.
+
+    The message is one line with the estimate, what is available and how to override
+    (``force=True``, ``--force`` on the command line).
+
+    Attributes
+    ----------
+    needed : int
+        Estimated requirement, bytes.
+    available : int
+        What is available, bytes.
+    """
+
+    def __init__(self, message: str, needed: int = 0, available: int = 0):
+        self.needed = int(needed)
+        self.available = int(available)
+        super().__init__(message)

@@ -22,6 +22,12 @@ constant in time, so one set-up serves a whole run):
 
 ``auto`` picks by size: direct below ``DIRECT_LIMIT`` unknowns, Schur-CG
 below ``SCHUR_LIMIT``, MINRES above; the choice is logged and recorded.
+
+Memory guard: the direct solver refuses (:class:`~fem_flag.errors.ResourceError`)
+a system whose factorisation would not fit in the available memory, unless
+``force``: first by the fitted estimate of :mod:`fem_flag.fem.resources` (before
+any work), then by PARDISO's own figure after its analysis phase, which runs
+separately from the numerical factorisation at no extra cost.
 """
 
 from __future__ import annotations
@@ -33,6 +39,7 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
+from .resources import check_memory, estimate_factor_memory, pardiso_analysis_memory
 from .stokes import StokesProblem
 
 logger = logging.getLogger(__name__)
@@ -65,13 +72,41 @@ def _upper_with_diagonal(A: sp.csr_matrix) -> sp.csr_matrix:
     return U
 
 
+def _pardiso_factorize(ps, A: sp.csr_matrix, after_analysis) -> None:
+    """``ps.factorize(A)`` as analysis (phase 11), ``after_analysis(iparm)``, factorisation (22).
+
+    Phase 12 is phases 11 and 22 in one call: the same work in the same order, so the
+    factors are bit-identical (checked on a helix operator).  ``after_analysis`` may
+    raise to stop before the numerical factorisation; PARDISO's memory is freed first.
+    """
+    ps._check_A(A)
+    # as pypardiso's factorize: remember the matrix (or its hash) for ps.solve's reuse test
+    ps.factorized_A = ps._hash_csr_matrix(A) if A.nnz > ps.size_limit_storage else A.copy()
+    b = np.zeros((A.shape[0], 1))
+    ps.set_phase(11)
+    ps._call_pardiso(A, b)
+    try:
+        after_analysis(ps.iparm)
+    except BaseException:
+        ps.free_memory(everything=True)
+        raise
+    ps.set_phase(22)
+    ps._call_pardiso(A, b)
+
+
 class _Factor:
     """A sparse factorization with a ``solve(b)`` that never refactors."""
 
-    def __init__(self, A: sp.csr_matrix, kind: str = "general"):
-        """``kind``: 'spd' (Cholesky-like), 'symmetric' (indefinite LDLᵀ) or 'general' (LU)."""
+    def __init__(self, A: sp.csr_matrix, kind: str = "general", after_analysis=None):
+        """``kind``: 'spd' (Cholesky-like), 'symmetric' (indefinite LDLᵀ) or 'general' (LU).
+
+        ``after_analysis(iparm)``, when given and PARDISO is the backend, is called
+        between PARDISO's analysis and its numerical factorisation (it may raise).
+        """
         self.A = A.tocsr()
         self.A.sort_indices()
+        self.analysis_seconds = None
+        self.iparm = None
         if has_pardiso():
             import pypardiso
 
@@ -79,7 +114,11 @@ class _Factor:
             self._ps = pypardiso.PyPardisoSolver(mtype={"spd": 2, "symmetric": -2, "general": 11}[kind])
             if kind != "general":
                 self.A = _upper_with_diagonal(self.A)
-            self._ps.factorize(self.A)
+            if after_analysis is None:
+                self._ps.factorize(self.A)
+            else:
+                _pardiso_factorize(self._ps, self.A, after_analysis)
+            self.iparm = self._ps.iparm.copy()
         else:  # pragma: no cover - exercised only where MKL is missing
             self.backend = "superlu"
             self._lu = spla.splu(self.A.tocsc())
@@ -123,13 +162,49 @@ class Solver:
 
 
 class DirectSolver(Solver):
+    """PARDISO (or SuperLU) factorisation of the whole saddle matrix, with a memory guard.
+
+    Parameters
+    ----------
+    problem : StokesProblem
+        The operator.
+    force : bool
+        Factor even when the memory estimate exceeds the available memory (the
+        excess is logged as a warning).
+
+    Raises
+    ------
+    fem_flag.errors.ResourceError
+        If, without ``force``, the fitted estimate
+        (:func:`~fem_flag.fem.resources.estimate_factor_memory`, checked before any
+        work) or PARDISO's analysis figure
+        (:func:`~fem_flag.fem.resources.pardiso_analysis_memory`, checked before the
+        numerical factorisation) exceeds the available memory.
+
+    Notes
+    -----
+    ``info`` records ``memory_estimate`` (the fit) and, with PARDISO,
+    ``memory_analysis`` (bytes, margins included).
+    """
+
     name = "direct"
 
-    def __init__(self, problem: StokesProblem):
+    def __init__(self, problem: StokesProblem, force: bool = False):
         super().__init__(problem)
+        n = problem.n_unknowns
+        estimate = estimate_factor_memory(n)
+        self.info["memory_estimate"] = estimate
+        check_memory(estimate, n, force)
         t0 = time.perf_counter()
+
+        def after_analysis(iparm):
+            self.info["memory_analysis"] = needed = pardiso_analysis_memory(iparm)
+            logger.info("PARDISO analysis in %.2f s: %.2f GB with margin (fit: %.2f GB)",
+                        time.perf_counter() - t0, needed / 1e9, estimate / 1e9)
+            check_memory(needed, n, force, what="direct factorisation (PARDISO analysis)")
+
         # symmetric indefinite LDLᵀ: half the memory and time of LU, same residual
-        self._f = _Factor(problem.saddle_matrix(), kind="symmetric")
+        self._f = _Factor(problem.saddle_matrix(), kind="symmetric", after_analysis=after_analysis)
         self.info.update(backend=self._f.backend, factor_seconds=time.perf_counter() - t0)
 
     def solve(self, rhs, x0=None):
@@ -234,13 +309,35 @@ def choose_solver(n_unknowns: int) -> str:
     return "minres"
 
 
-def make_solver(problem: StokesProblem, kind: str = "auto") -> Solver:
-    """Set up (factor) a solver for ``problem``; ``kind`` as in the scene's ``[flow] solver``."""
+def make_solver(problem: StokesProblem, kind: str = "auto", force: bool = False) -> Solver:
+    """Set up (factor) a solver for ``problem``.
+
+    Parameters
+    ----------
+    problem : StokesProblem
+        The operator.
+    kind : str
+        As in the scene's ``[flow] solver``: ``auto``, ``direct``, ``schur-cg`` or ``minres``.
+    force : bool
+        Let the direct solver factor even when its memory estimate exceeds the
+        available memory.
+
+    Returns
+    -------
+    Solver
+
+    Raises
+    ------
+    ValueError
+        For an unknown ``kind``.
+    fem_flag.errors.ResourceError
+        When the direct factorisation would not fit in memory (:class:`DirectSolver`).
+    """
     if kind == "auto":
         kind = choose_solver(problem.n_unknowns)
         logger.info("solver auto: picked %s for %d unknowns", kind, problem.n_unknowns)
     if kind not in SOLVERS:
         raise ValueError(f"unknown solver {kind!r}; allowed: auto, {', '.join(SOLVERS)}")
-    s = SOLVERS[kind](problem)
+    s = SOLVERS[kind](problem, force=force) if kind == "direct" else SOLVERS[kind](problem)
     logger.info("solver %s set up in %.2f s", kind, s.info["factor_seconds"])
     return s
