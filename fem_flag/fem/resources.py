@@ -34,8 +34,8 @@ h_body  unknowns  factor nnz  analysis, s  factor, s   analysis  MKL peak  RSS
 Fit (least squares in log-log over the four meshes) of the MKL peak:
 ``bytes ≈ 286 · n^1.274`` with ``n`` the unknowns; scatter ±1.5 % (largest
 deviation of a measurement from the fit).  The RSS growth is 81–84 % of the MKL
-figure; the analysis figure is 2–13 % above it.  The analysis takes 28–40 % of
-analysis plus factorisation.
+figure; the analysis figure is 2–13 % above it.  The analysis takes 22–40 % of
+analysis plus factorisation (40 % on the smallest mesh, 22 % on the largest).
 
 Margins: :func:`estimate_factor_memory` returns the fit times
 :data:`FIT_MARGIN` = 1.25, i.e. 25 % above MKL's own peak and about 50 % above
