@@ -73,7 +73,7 @@ def cmd_run(args) -> int:
     scene = _scene(args)
     out = Path(args.out) if args.out else Path("results") / scene.name
     args.out_dir = out
-    res = run(scene, out=out, resume=args.resume, force=args.force)
+    res = run(scene, out=out, resume=args.resume, overwrite=args.force, force_memory=args.force)
     print(json.dumps({"observables": res.observables, "mesh": res.mesh_info, "timings": res.timings}, indent=2))
     print(f"results written to {out}/results.json", file=sys.stderr)
     return 0
@@ -193,12 +193,12 @@ def main(argv: list[str] | None = None) -> int:
         format="%(asctime)s %(name)s: %(message)s",
         datefmt="%H:%M:%S",
     )
-    from .errors import Interrupted, RunStopped
+    from .errors import Interrupted, ResourceError, RunStopped
     from .runner import OutputError
 
     try:
         return args.func(args)
-    except (SceneError, OutputError) as err:
+    except (SceneError, OutputError, ResourceError) as err:
         print(f"fem-flag: error: {err}", file=sys.stderr)
         return 2
     except Interrupted as err:  # a signal: the state after the last complete step is kept

@@ -15,6 +15,7 @@ import time
 from pathlib import Path
 
 from .driver import Driver, RunResult
+from .fem.resources import forced_memory
 from .io.checkpoint import read_checkpoint, restore_generator
 from .io.results import vertex_fields, write_json, write_structure, write_vtu
 from .io.writers import BreakdownWriter, CheckpointWriter
@@ -98,7 +99,7 @@ def read_resume(out: Path, scene: Scene) -> dict:
 
 
 def run(scene: Scene | str | Path, out: Path | str | None = None, cache_dir: Path | None = None,
-        resume: bool = False, force: bool = True) -> RunResult:
+        resume: bool = False, overwrite: bool = True, force_memory: bool = False) -> RunResult:
     """Run a scene and, when ``out`` is given, write results.json, VTU and PNG there.
 
     Parameters
@@ -108,8 +109,10 @@ def run(scene: Scene | str | Path, out: Path | str | None = None, cache_dir: Pat
     cache_dir : mesh cache directory (default: the repository's ``meshes/``).
     resume : continue the run whose checkpoint is ``out/checkpoint.h5`` (same scene but for
         ``time.t_end`` and ``[output]``); the result equals an uninterrupted run's.
-    force : overwrite an earlier run in ``out`` (the default from Python; the command line refuses
-        unless ``--force`` is given).
+    overwrite : overwrite an earlier run in ``out`` (the default from Python; the command line
+        refuses unless ``--force`` is given).
+    force_memory : factorise even when the memory estimate exceeds the available memory
+        (:mod:`fem_flag.fem.resources`; otherwise :class:`~fem_flag.errors.ResourceError`).
 
     Unsteady runs stop cleanly on SIGINT/SIGTERM after the step in progress: with ``out`` a final
     checkpoint and ``results.partial.json`` are written, and :class:`~fem_flag.errors.Interrupted`
@@ -122,7 +125,7 @@ def run(scene: Scene | str | Path, out: Path | str | None = None, cache_dir: Pat
     restart = None
     if out is not None:
         out = Path(out)
-        prepare_output(out, resume, force)
+        prepare_output(out, resume, overwrite)
         if resume:
             restart = read_resume(out, scene)
         ops.append(BreakdownWriter(out / "breakdown.json"))
@@ -132,7 +135,8 @@ def run(scene: Scene | str | Path, out: Path | str | None = None, cache_dir: Pat
                                     at_end=bool(scene.polymer.checkpoint_every)))
     elif resume:
         raise OutputError("--resume needs --out DIR (the directory of the run to continue)")
-    result = Driver(scene, cache_dir=cache_dir).run(operations=ops, **({"restart": restart} if restart else {}))
+    with forced_memory(force_memory):
+        result = Driver(scene, cache_dir=cache_dir).run(operations=ops, **({"restart": restart} if restart else {}))
     if out is not None:
         t0 = time.perf_counter()
         write_outputs(result, out)

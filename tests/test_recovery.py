@@ -153,3 +153,19 @@ def test_unwritable_output_is_one_line(tmp_path):
                            str(blocker / "out")], capture_output=True, text=True, timeout=120)
     assert done.returncode == 2 and len(done.stderr.strip().splitlines()) == 1, done.stderr
     assert "cannot write" in done.stderr
+
+
+def test_memory_guard_refuses_from_the_command_line_and_force_overrides(tmp_path, monkeypatch, capsys):
+    # available memory pretended to be 1 MB: the coarse helix's estimated factor (~130 MB) is
+    # refused before factorising with one line; --force runs it anyway
+    import fem_flag.fem.resources as R
+    from fem_flag.cli import main
+
+    monkeypatch.setattr(R, "available_memory", lambda: 1 << 20)
+    monkeypatch.setenv("FEM_FLAG_MESH_DIR", str(tmp_path / "meshes"))
+    scene = tmp_path / "s.toml"
+    scene.write_text(SCENE.split("[polymer]")[0] + "[output]\npng = false\n")
+    assert main(["run", str(scene), "--out", str(tmp_path / "a")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "GB" in err[0] and "--force" in err[0], err
+    assert main(["run", str(scene), "--out", str(tmp_path / "b"), "--force"]) == 0

@@ -54,6 +54,8 @@ Available memory: ``MemAvailable`` of ``/proc/meminfo`` (Linux), else
 
 from __future__ import annotations
 
+import contextlib
+import contextvars
 import logging
 import os
 
@@ -152,6 +154,21 @@ def memory_message(needed: int, available: int, n_unknowns: int, what: str = "di
     )
 
 
+#: Set (``with forced_memory(): ...``) by a caller that was told to try anyway (``--force``): every
+#: memory check inside only warns.
+_FORCED: contextvars.ContextVar[bool] = contextvars.ContextVar("fem_flag_forced_memory", default=False)
+
+
+@contextlib.contextmanager
+def forced_memory(on: bool = True):
+    """Within the block, memory checks warn instead of refusing (when ``on``)."""
+    token = _FORCED.set(bool(on) or _FORCED.get())
+    try:
+        yield
+    finally:
+        _FORCED.reset(token)
+
+
 def check_memory(needed: int, n_unknowns: int, force: bool = False, what: str = "direct factorisation") -> None:
     """Refuse (raise) when ``needed`` exceeds the available memory, unless ``force``.
 
@@ -174,6 +191,7 @@ def check_memory(needed: int, n_unknowns: int, force: bool = False, what: str = 
     """
     from fem_flag.errors import ResourceError
 
+    force = force or _FORCED.get()
     available = available_memory()
     if available <= 0 or needed <= available:
         logger.info("%s: estimated %.2f GB of %.2f GB available", what, needed / GB, available / GB)
