@@ -57,7 +57,8 @@ from importlib import resources
 from pathlib import Path
 from typing import Annotated, Literal, Union
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, ValidationError, model_validator
+from pydantic_core import PydanticCustomError
 
 
 class SceneError(ValueError):
@@ -65,18 +66,28 @@ class SceneError(ValueError):
 
 
 class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", strict=False, frozen=True)
+    # allow_inf_nan=False: NaN and ±Inf are refused for every float key ("gt=0" alone lets +Inf in)
+    model_config = ConfigDict(extra="forbid", strict=False, frozen=True, allow_inf_nan=False)
 
 
-Positive = Annotated[float, Field(gt=0)]
+def _not_bool(value):
+    """Lax validation reads ``true`` as 1 for a number key (``De = true``, ``dumbbells = true``)."""
+    if isinstance(value, bool):
+        raise PydanticCustomError("bool_not_number", "a boolean where a number is expected")
+    return value
+
+
+Float = Annotated[float, BeforeValidator(_not_bool)]
+Int = Annotated[int, BeforeValidator(_not_bool)]
+Positive = Annotated[Float, Field(gt=0)]
 
 
 class HelixGeometry(_Strict):
     kind: Literal["helix"]
-    pitch_angle: Annotated[float, Field(gt=0, lt=0.5)] = 0.27
+    pitch_angle: Annotated[Float, Field(gt=0, lt=0.5)] = 0.27
     filament_radius: Positive = 0.1
     lateral_size: Positive = 10.0
-    shift: Annotated[float, Field(ge=0, lt=1)] = 0.0  # helix translated by shift·pitch along x
+    shift: Annotated[Float, Field(ge=0, lt=1)] = 0.0  # helix translated by shift·pitch along x
 
     @property
     def phi(self) -> float:
@@ -146,7 +157,7 @@ class SheetGeometry(_Strict):
     between flat walls at y = ±half_height; units 1/k, in the frame moving with the wave."""
 
     kind: Literal["sheet"]
-    amplitude: Annotated[float, Field(ge=0)] = 0.2  # b k
+    amplitude: Annotated[Float, Field(ge=0)] = 0.2  # b k
     thickness: Positive = 0.02 * math.pi  # d k (the reference study's t_s)
     half_height: Positive = 2 * math.pi  # H k
 
@@ -170,7 +181,7 @@ class MeshSpec(_Strict):
 class FlowSpec(_Strict):
     lateral_boundary: Literal["zero-gradient", "no-slip"] = "zero-gradient"
     # measured: ε = 1e-6 leaves the helix torque 0.1–0.2 % low, 1e-7 about 0.02 %
-    penalty: Annotated[float, Field(gt=0, lt=1)] = 1e-7
+    penalty: Annotated[Float, Field(gt=0, lt=1)] = 1e-7
     solver: Literal["auto", "direct", "schur-cg", "minres"] = "auto"
 
 
@@ -198,20 +209,20 @@ class PolymerSpec(_Strict):
     of :class:`fem_flag.polymer.params.PolymerParams`, checked by :func:`_check`."""
 
     model: Literal["none", "oldroyd-b", "hookean", "fene"] = "none"
-    De: float | None = None
-    Gd: float | None = None
-    gamma: float = 0.05
-    b: float | None = None
-    dumbbells: int = 10_000
-    seed: int = 0
-    region_radius: float = 2.4
-    iterations: int = 1
+    De: Float | None = None
+    Gd: Float | None = None
+    gamma: Float = 0.05
+    b: Float | None = None
+    dumbbells: Int = 10_000
+    seed: Int = 0
+    region_radius: Float = 2.4
+    iterations: Int = 1
     # equilibrium twins on the same (rotated) noise, subtracted from U, N, D (fem_flag.polymer.engine)
     control_variate: bool = False
     # each half of the dumbbells is advected by the other half's doubled flow, so no simulated
     # dumbbell feels its own (weighted) point forces (fem_flag.polymer.engine)
     self_exclusion: bool = True
-    checkpoint_every: int | None = None
+    checkpoint_every: Int | None = None
     # Oldroyd-B only: carry log c (Fattal–Kupferman) instead of τ (fem_flag.polymer.oldroyd)
     log_conformation: bool = False
 
@@ -247,11 +258,14 @@ class PolymerSpec(_Strict):
 class TimeSpec(_Strict):
     """Time stepping of polymer scenes (time unit 1/ω): dt > 0, t_end > 0, at least one step."""
 
-    dt: float = 0.01
-    t_end: float = 1.0
+    dt: Float = 0.01
+    t_end: Float = 1.0
 
     @model_validator(mode="after")
     def _check(self):
+        if self.dt > 0 and self.t_end > 0 and not math.isfinite(self.t_end / self.dt):
+            # the step count t_end/dt overflows: round() of it would raise OverflowError
+            raise ValueError(f"time.dt = {self.dt!r}: t_end/dt = {self.t_end!r}/{self.dt!r} steps overflow")
         _check_rules("time", {"dt": self.dt, "t_end": self.t_end})
         return self
 
