@@ -384,6 +384,9 @@ class Scene(_Strict):
         """A copy with some keys replaced, e.g. ``with_updates(mesh={'h_body': 0.02})``; revalidated."""
         d = self.model_dump(mode="json", exclude_unset=True)  # defaults are re-applied
         for sec, vals in sections.items():
+            if isinstance(vals, dict) and sec in d and not isinstance(d[sec], dict):
+                key = f"{sec}.{next(iter(vals))}" if vals else sec
+                raise SceneError(f"unknown key {key!r}: {sec} is a value, not a table")
             if isinstance(vals, dict):
                 d[sec] = {**d.get(sec, {}), **vals}
             else:
