@@ -394,23 +394,44 @@ class Scene(_Strict):
         return scene_from_dict(d)
 
 
+_KINDS = ("helix", "spheroid", "sheet")
+
+
+def _show(value, limit: int = 60) -> str:
+    """``repr(value)``, cut to ``limit`` characters (a bad value may be a huge table or integer)."""
+    try:
+        text = repr(value)
+    except ValueError:  # an integer past the int-to-str digit limit
+        return "<an integer too long to show>"
+    return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
 def _one_line(err: ValidationError) -> str:
     errors = err.errors()
     # an unknown key explains the rest (a misspelt key also leaves a default in place)
     e = next((x for x in errors if x["type"] == "extra_forbidden"), errors[0])
-    loc = ".".join(str(p) for p in e["loc"] if not (isinstance(p, str) and p in ("helix", "spheroid", "sheet")))
+    loc = ""
+    for p in e["loc"]:  # geometry.box[0], not geometry.spheroid.box.0
+        if isinstance(p, int):
+            loc += f"[{p}]"
+        elif p not in _KINDS:
+            loc += f".{p}" if loc else str(p)
     msg = e["msg"]
     if msg.startswith("Value error, "):
         return msg[len("Value error, ") :]
     if e["type"] == "extra_forbidden":
         return f"unknown key {loc!r}"
+    kinds = ", ".join(repr(k) for k in _KINDS[:-1]) + f" or {_KINDS[-1]!r}"
     if e["type"] == "literal_error":
-        return f"{loc} = {e.get('input')!r}: {msg.lower()}"
-    if e["type"] == "union_tag_invalid" or e["type"] == "union_tag_not_found":
-        return f"{loc}.kind: must be 'helix' or 'spheroid'"
+        return f"{loc} = {_show(e.get('input'))}: {msg.lower()}"
+    if e["type"] == "union_tag_not_found":
+        return f"missing key '{loc}.kind' ({kinds})"
+    if e["type"] == "union_tag_invalid":
+        tag = e.get("ctx", {}).get("tag")
+        return f"{loc}.kind = {_show(tag)}: must be {kinds}"
     if e["type"] == "missing":
         return f"missing key {loc!r}"
-    return f"{loc}: {msg.lower()} (got {e.get('input')!r})"
+    return f"{loc}: {msg.lower()} (got {_show(e.get('input'))})"
 
 
 def scene_from_dict(data: dict) -> Scene:
