@@ -464,7 +464,11 @@ def load_scene(source: str | Path) -> Scene:
     if p.suffix == ".toml" or p.exists():
         if not p.exists():
             raise SceneError(f"scene file {str(source)!r} not found")
-        text = p.read_text()
+        try:
+            text = p.read_bytes().decode("utf-8")  # TOML is UTF-8
+        except (OSError, UnicodeDecodeError) as err:
+            reason = err.strerror if isinstance(err, OSError) and err.strerror else str(err)
+            raise SceneError(f"scene {str(source)!r} cannot be read: {reason}") from None
     else:
         f = resources.files("fem_flag.scenes") / f"{source}.toml"
         if not f.is_file():
@@ -475,6 +479,8 @@ def load_scene(source: str | Path) -> Scene:
         text = f.read_text()
     try:
         data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as err:
+    except (tomllib.TOMLDecodeError, ValueError) as err:  # ValueError: an integer past the digit limit
         raise SceneError(f"scene {str(source)!r} is not valid TOML: {err}") from None
+    except RecursionError:
+        raise SceneError(f"scene {str(source)!r} is not valid TOML: arrays or tables nested too deeply") from None
     return scene_from_dict(data)
