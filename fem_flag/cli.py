@@ -24,20 +24,35 @@ logger = logging.getLogger("fem_flag")
 
 
 def _parse_set(items: list[str]) -> dict:
-    """``section.key=value`` overrides; values parsed as TOML scalars."""
+    """``section.key=value`` overrides, as ``{section: {key: value}}``.
+
+    Parameters
+    ----------
+    items : list of str
+        ``section.key=value``; spaces round the section and key are dropped.  The value is read
+        as one TOML value (``0.1``, ``"direct"``, ``[1, 2]``, ``nan``); text that is not exactly
+        one TOML value (``direct``, ``"abc``, ``1\\nx = 2``) is taken as a string, which the scene
+        schema then accepts or refuses by key.
+
+    Raises
+    ------
+    SceneError
+        An item without ``=``, or without a section and a key before it.
+    """
     import tomllib
 
     out: dict = {}
     for item in items or []:
-        if "=" not in item or "." not in item.split("=", 1)[0]:
+        key, eq, value = item.partition("=")
+        sec, dot, name = key.partition(".")
+        sec, name = sec.strip(), name.strip()
+        if not (eq and dot and sec and name):
             raise SceneError(f"--set {item!r}: expected section.key=value")
-        key, value = item.split("=", 1)
-        sec, name = key.split(".", 1)
         try:
-            parsed = tomllib.loads(f"v = {value}")["v"]
-        except tomllib.TOMLDecodeError:
-            parsed = value
-        out.setdefault(sec, {})[name] = parsed
+            parsed = tomllib.loads(f"v = {value}")
+        except (tomllib.TOMLDecodeError, ValueError, RecursionError):  # ValueError: the int digit limit
+            parsed = {}
+        out.setdefault(sec, {})[name] = parsed["v"] if parsed.keys() == {"v"} else value
     return out
 
 
