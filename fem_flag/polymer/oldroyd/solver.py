@@ -27,6 +27,7 @@ from .log_form import LogStep
 from .momentum import MomentumSystem, load_vector, momentum_load
 from .monitor import Monitor, ViscoelasticBreakdown
 from .schemes import combine, compute_coefficients
+from .state import restore_solver, solver_state
 from .stress_form import StressLinearSolver, StressSpace
 from .tensors import component_index, nodal_tensor, stress_components
 
@@ -326,6 +327,21 @@ class OldroydBSolver:
     def gmres_iterations(self) -> int:
         """GMRES iterations of the stress solves so far."""
         return self._linear.gmres_iterations
+
+    # -------------------------------------------------------------- checkpoint
+    def state(self) -> dict:
+        """The evolving state as numpy arrays and scalars (:mod:`.state` lists the entries).
+
+        A solver built with the same arguments and given it by :meth:`restore` continues
+        exactly like this one.
+        """
+        return solver_state(self)
+
+    def restore(self, state: dict) -> None:
+        """Continue from ``state`` (:meth:`state` of a solver built with the same arguments);
+        the stress form's lagged LU is re-factored from the stored operator.  ValueError when
+        the state belongs to another discretisation or form."""
+        restore_solver(self, state)
 
     # ---------------------------------------------------------------- momentum
     def _solve_momentum(self, tau_r: np.ndarray, G_r: np.ndarray) -> None:

@@ -234,10 +234,18 @@ class _Refactor:
             self._lu = spla.splu(self.A.tocsc())
 
     def solve(self, b: np.ndarray) -> np.ndarray:
+        """Back-solve on one MKL thread: PARDISO's threaded solve phase differs between calls in
+        the last bits, which GMRES turns into run-to-run differences (as in
+        :class:`fem_flag.fem.solvers._Factor`); the factorization keeps all threads."""
         if self._ps is not None:
-            self._ps._check_A(self.A)
-            self._ps.set_phase(33)
-            return self._ps._call_pardiso(self.A, np.asfortranarray(b, dtype=float))
+            ps = self._ps
+            ps._check_A(self.A)
+            ps.set_phase(33)
+            previous = ps.libmkl.MKL_Set_Num_Threads_Local(1)
+            try:
+                return ps._call_pardiso(self.A, np.asfortranarray(b, dtype=float))
+            finally:
+                ps.libmkl.MKL_Set_Num_Threads_Local(previous)
         return self._lu.solve(b)  # pragma: no cover
 
 
@@ -316,6 +324,47 @@ class StressLinearSolver:
             x = self.factor.solve(rhs)
             self.timings["solve_stress"] += time.perf_counter() - t2
         return x
+
+    def state(self) -> dict:
+        """What a continued run needs: the counters and the operator of the lagged LU.
+
+        Returns
+        -------
+        dict
+            ``linear_factorizations``, ``linear_gmres_iterations`` (ints) and, once
+            :meth:`solve` has factored an operator, ``linear_scheme`` ((a0, dt), dt in
+            1/ω) and the factored CSR operator ``linear_A_data``, ``linear_A_indices``,
+            ``linear_A_indptr``, ``linear_A_shape``.  The log form refactors every step
+            (:meth:`factor_and_solve`) and keeps no operator.
+        """
+        out = {"linear_factorizations": int(self.factorizations),
+               "linear_gmres_iterations": int(self.gmres_iterations)}
+        if self.key is not None:
+            A = self.factor.A
+            out.update(linear_scheme=np.asarray(self.key[0], dtype=float), linear_A_data=A.data.copy(),
+                       linear_A_indices=A.indices.copy(), linear_A_indptr=A.indptr.copy(),
+                       linear_A_shape=np.asarray(A.shape, dtype=np.int64))
+        return out
+
+    def restore(self, state: dict) -> None:
+        """Continue from :meth:`state`: the counters, and the lagged LU re-factored from the
+        stored operator (so that GMRES is preconditioned exactly as before; not counted)."""
+        self.factorizations = int(state["linear_factorizations"])
+        self.gmres_iterations = int(state["linear_gmres_iterations"])
+        self.key = None
+        if "linear_A_data" not in state:
+            return
+        A = sp.csr_matrix((np.asarray(state["linear_A_data"], dtype=float),
+                           np.asarray(state["linear_A_indices"], dtype=np.int32),
+                           np.asarray(state["linear_A_indptr"], dtype=np.int32)),
+                          shape=tuple(int(n) for n in state["linear_A_shape"]))
+        if self.factor is None:
+            self.factor = _Refactor()
+        t0 = time.perf_counter()
+        self.factor.factor(A)
+        self.timings["factor_stress"] += time.perf_counter() - t0
+        a0, dt = (float(v) for v in state["linear_scheme"])
+        self.key = ((a0, dt), self.factor.A.data.copy())
 
     def factor_and_solve(self, A: sp.csr_matrix, rhs: np.ndarray) -> np.ndarray:
         """Factor ``A`` (always) and solve for one or several right-hand sides."""
