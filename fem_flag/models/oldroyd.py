@@ -7,6 +7,12 @@ conformation eigenvalue; the quasi-steady means over the second half of the run
 (:func:`fem_flag.stats.quasi_steady`) become the observables, with the ratios to the Newtonian
 reference of the same mesh.  Loss of positive definiteness (or a diverging log) stops the run
 with a named reason (:class:`~fem_flag.errors.PolymerBlowUp`, ``details`` for the breakdown report).
+
+Checkpoints: the stepper's payload is the solver's state (:meth:`OldroydBSolver.state
+<fem_flag.polymer.oldroyd.OldroydBSolver.state>`), the series so far and, in ``meta``, the model
+name, the case and the parameters a continuing run must share (:func:`oldroyd_meta`); there is
+no random generator (``rng_state = None``).  ``OldroydModel.run(..., restart=checkpoint)`` restores
+the solver and continues the series bit-identically (both forms; tests/test_checkpoint.py).
 """
 
 from __future__ import annotations
@@ -26,13 +32,35 @@ from .base import ModelOutput
 logger = logging.getLogger(__name__)
 
 
-class OldroydStepper:
-    """One Oldroyd-B step per ``advance`` (the last one shortened to land on ``t_end``)."""
+def oldroyd_meta(scene, case) -> dict:
+    """What a checkpoint must share with the run that continues it: the model, the case and the
+    polymer and time-step parameters (not ``t_end``, which a continued run may extend)."""
+    ps = scene.polymer
+    return {"model": OldroydModel.name, "case": case.kind,
+            "params": {"De": float(ps.De), "gamma": float(ps.gamma), "log_conformation": bool(ps.log_conformation),
+                       "dt": float(scene.time.dt)}}
 
-    def __init__(self, sol, observe, dt: float, t_end: float):
+
+class OldroydStepper:
+    """One Oldroyd-B step per ``advance`` (the last one shortened to land on ``t_end``).
+
+    Parameters
+    ----------
+    sol : OldroydBSolver
+        The solver (possibly restored from a checkpoint).
+    observe : callable(sol) -> dict
+        The case's observables of the current state.
+    dt, t_end : float
+        Step and end time (1/ω).
+    meta : dict, optional
+        Stored in every checkpoint (:func:`oldroyd_meta`).
+    """
+
+    def __init__(self, sol, observe, dt: float, t_end: float, meta: dict | None = None):
         self.sol, self.observe, self.dt, self.t_end = sol, observe, float(dt), float(t_end)
         self.n_steps = int(round(t_end / dt))
         self._tol = 1e-12 * max(1.0, abs(t_end))
+        self.meta = dict(meta or {"model": OldroydModel.name})
 
     @property
     def step(self) -> int:
@@ -56,9 +84,39 @@ class OldroydStepper:
         obs["min_eigenvalue"] = sol.monitor.min_eig[-1]
         return sol.time, obs
 
-    def checkpoint_payload(self):
-        """Oldroyd-B runs write no checkpoints yet."""
-        return None
+    def checkpoint_payload(self, series: dict) -> dict:
+        """What :func:`fem_flag.io.checkpoint.write_checkpoint` stores: the solver's state (numpy
+        arrays and scalars), the series so far and :attr:`meta`; no generator state."""
+        sol = self.sol
+        return dict(step=sol.steps, t=sol.time, state=sol.state(), series=series, rng_state=None,
+                    meta=dict(self.meta))
+
+
+def restore_from(sol, restart: dict, meta: dict) -> dict:
+    """Restore ``sol`` from a checkpoint (as read by :func:`fem_flag.io.checkpoint.read_checkpoint`,
+    with ``path``); return the series to continue, as lists.
+
+    Raises
+    ------
+    ValueError
+        When the checkpoint was written by another model, case or parameters, or its state does
+        not fit this solver.
+    """
+    where = restart.get("path", "(in memory)")
+    got = restart.get("meta", {})
+    if got.get("model") != meta["model"]:
+        raise ValueError(f"restart: checkpoint {where} was written by model {got.get('model')!r}, not {meta['model']!r}")
+    if {k: got.get(k) for k in ("case", "params")} != {k: meta[k] for k in ("case", "params")}:
+        raise ValueError(f"restart: checkpoint {where} was written with different parameters "
+                         f"({got.get('case')}, {got.get('params')}; this run: {meta['case']}, {meta['params']})")
+    try:
+        sol.restore(restart["state"])
+    except (KeyError, ValueError) as err:
+        raise ValueError(f"restart: checkpoint {where} does not fit this solver: {err}") from None
+    if sol.steps != int(restart["step"]):
+        raise ValueError(f"restart: checkpoint {where} is at step {restart['step']}, its state at {sol.steps}")
+    logger.info("Oldroyd-B: continuing from %s at t = %.6g (step %d)", where, sol.time, sol.steps)
+    return {k: [float(x) for x in np.asarray(v).ravel()] for k, v in restart["series"].items()}
 
 
 def stress_fields(sol, gamma: float) -> dict:
@@ -77,12 +135,22 @@ class OldroydModel:
 
     name = "oldroyd-b"
 
-    def run(self, scene, case, bm, timings: dict, operations=()) -> ModelOutput:
+    def run(self, scene, case, bm, timings: dict, operations=(), restart: dict | None = None) -> ModelOutput:
+        """Run the scene's Oldroyd-B case (module doc).
+
+        Parameters
+        ----------
+        restart : dict, optional
+            A checkpoint as read by :func:`fem_flag.io.checkpoint.read_checkpoint` (with
+            ``path``) of the same scene; the run continues from it to ``time.t_end``.
+        """
         ps, ts = scene.polymer, scene.time
         plan = case.oldroyd(scene, bm, timings)
         sol = plan.solver
-        stepper = OldroydStepper(sol, plan.observe, ts.dt, ts.t_end)
-        march = March(stepper, {"t": []}, [ProgressBar(f"Oldroyd-B {case.kind}"), *operations],
+        meta = oldroyd_meta(scene, case)
+        series0 = {"t": []} if restart is None else restore_from(sol, restart, meta)
+        stepper = OldroydStepper(sol, plan.observe, ts.dt, ts.t_end, meta=meta)
+        march = March(stepper, series0, [ProgressBar(f"Oldroyd-B {case.kind}"), *operations],
                       context={"scene": scene, "newtonian": plan.newtonian, "dt": ts.dt})
         t0 = time.perf_counter()
         series = march.run()
