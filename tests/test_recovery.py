@@ -169,3 +169,38 @@ def test_memory_guard_refuses_from_the_command_line_and_force_overrides(tmp_path
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "GB" in err[0] and "--force" in err[0], err
     assert main(["run", str(scene), "--out", str(tmp_path / "b"), "--force"]) == 0
+
+
+OLDROYD = SCENE.split("[polymer]")[0] + """[polymer]
+model = "oldroyd-b"
+De = 1.0
+gamma = 0.05
+log_conformation = true
+checkpoint_every = 3
+[time]
+dt = 0.05
+t_end = 0.6
+[output]
+png = false
+"""
+
+
+def test_oldroyd_sigkill_then_resume_is_bit_identical(tmp_path):
+    # the log form (bit-reproducible): a run killed after its first checkpoints resumes from the
+    # command line to the uninterrupted run's observables, series and stress field
+    (tmp_path / "scene.toml").write_text(OLDROYD)
+    env = dict(os.environ, FEM_FLAG_MESH_DIR=str(tmp_path / "meshes"), PYTHONUNBUFFERED="1")
+    ref = tmp_path / "reference"
+    done = _run(tmp_path, env, ref)
+    assert done.returncode == 0, done.stderr[-2000:]
+    out = tmp_path / "killed"
+    proc = _start(tmp_path, env, out)
+    _wait_for_step(out, proc, 6)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    resumed = _run(tmp_path, env, out, "--resume")
+    assert resumed.returncode == 0, resumed.stderr[-2000:]
+    ra, rb = (json.loads((x / "results.json").read_text()) for x in (ref, out))
+    assert ra["observables"] == rb["observables"] and ra["series"] == rb["series"]
+    va, vb = (meshio.read(x / "fields.vtu") for x in (ref, out))
+    assert np.array_equal(va.point_data["tau_p"], vb.point_data["tau_p"])

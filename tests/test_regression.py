@@ -8,11 +8,11 @@ the direct solver's round-off is ~1e-14, so 1e-10 leaves room only for a change 
 order of assembly).  Seeded dumbbell and Oldroyd-B runs: 1e-12 relative on every observable and
 series entry.  The dumbbell runs are bit-identical (the merged step sums the load block by block
 for every number of fixed-point iterations; with the cases' 500 dumbbells there is one block, as in
-the old whole-ensemble pass).  The Oldroyd-B stress form is not bit-reproducible from one fresh
-process to the next even with unchanged code: its threaded stress solve varied by up to 3e-14
-relative between runs of the code before the redesign; the shared penalty torque now uses the
-Newtonian core's summation order in 3-D, which moved the stress-form series by up to 4.5e-14 and
-the sheet's by 7e-16.  1e-12 bounds both with a margin of twenty.
+the old whole-ensemble pass).  The Oldroyd-B stress form moved by up to 5e-14: the shared penalty
+torque uses the Newtonian core's summation order in 3-D, and the lagged-LU back-solve of the
+stress operator now runs on one MKL thread (its threaded solve differed between calls by ~1e-13,
+which made resumed runs differ from uninterrupted ones).  1e-12 bounds that with a margin of
+twenty.
 """
 
 from __future__ import annotations
