@@ -115,16 +115,17 @@ def test_sigkill_between_checkpoints_then_resume_is_bit_identical(setup):
     assert not (out / "results.partial.json").exists()
 
 
-def test_sigterm_stops_cleanly_with_a_checkpoint_and_resumes(setup):
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
+def test_signal_stops_cleanly_with_a_checkpoint_and_resumes(setup, sig):
     d, env, ref = setup
-    out = d / "terminated"
+    out = d / f"signalled-{sig.name}"
     proc = _start(d, env, out)
     _wait_for_step(out, proc, 5)
-    proc.send_signal(signal.SIGTERM)
+    proc.send_signal(sig)
     _, err = proc.communicate(timeout=120)
-    assert proc.returncode == 143, err[-2000:]
+    assert proc.returncode == 128 + sig, err[-2000:]
     last = err.strip().splitlines()[-1]
-    assert "SIGTERM" in last and "--resume" in last
+    assert sig.name in last and "--resume" in last
     partial = json.loads((out / "results.partial.json").read_text())
     assert partial["step"] >= 5 and len(partial["series"]["t"]) == partial["step"]
     resumed = _run(d, env, out, "--resume")
