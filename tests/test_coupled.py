@@ -64,7 +64,9 @@ def test_params_from_scene_follow_the_same_rules():
             PolymerParams(**{**poly, "dt": 0.05, "t_end": 0.5, key: value})
         tables = {"polymer": dict(poly), "time": {"dt": 0.05, "t_end": 0.5}}
         tables[section][key] = value
-        with pytest.raises(SceneError, match=rf"^{section}\.{key} = "):
+        # one line naming the key: the value rules say "key = value: must be …"; a non-finite
+        # number is refused earlier, by the schema, as "key: input should be a finite number"
+        with pytest.raises(SceneError, match=rf"^{section}\.{key}( = |: input should be a finite number)"):
             scene_from_dict({**COARSE, **tables})
 
 
