@@ -143,6 +143,32 @@ def cmd_rheology(args) -> int:
     return 0
 
 
+def cmd_sweep(args) -> int:
+    """``fem-flag sweep FILE --out DIR``: validate every point, run the unfinished ones on a Dask
+    cluster, write the tables and the plot (``--report``: only the tables and the plot)."""
+    from .sweep import load_sweep, plan_cluster, run_sweep, write_report
+
+    sweep = load_sweep(args.file)
+    out = Path(args.out) if args.out else Path("results") / Path(args.file).stem
+    cluster = invocation = None
+    if not args.report:
+        plan = plan_cluster(args.workers, args.threads_per_worker, args.scheduler, points=len(sweep.points))
+
+        def say(line: str) -> None:
+            print(line, file=sys.stderr, flush=True)
+
+        try:
+            invocation = run_sweep(sweep, out, plan, retry=args.retry, mesh_dir=args.meshes, report=say)
+        finally:  # the tables show what is on disk, also after Ctrl-C
+            cluster = plan.to_dict()
+            files = write_report(sweep, out, cluster=cluster, invocation=invocation)
+    else:
+        files = write_report(sweep, out)
+    print(json.dumps({"status": json.loads(files["json"].read_text())["status"],
+                      "files": {k: str(v) for k, v in files.items()}}, indent=2))
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="fem-flag", description=__doc__.splitlines()[0])
     p.add_argument("-v", "--verbose", action="store_true", help="debug logging")
@@ -183,6 +209,18 @@ def build_parser() -> argparse.ArgumentParser:
     rh.add_argument("--seed", type=int, default=0)
     rh.add_argument("--startup", help="CSV file for the start-up curves")
     rh.set_defaults(func=cmd_rheology)
+
+    sw = sub.add_parser("sweep", help="run a sweep file's points on a Dask cluster (resumable)")
+    sw.add_argument("file", help="sweep TOML file")
+    sw.add_argument("--out", help="sweep directory (default results/<file stem>)")
+    sw.add_argument("--scheduler", metavar="ADDRESS", help="use an existing Dask scheduler (e.g. tcp://host:8786)")
+    sw.add_argument("--workers", type=int, help="local process workers (default: cores / threads)")
+    sw.add_argument("--threads-per-worker", type=int,
+                    help="numba/MKL/OpenMP threads per worker (default 1; workers x threads <= cores)")
+    sw.add_argument("--retry", action="store_true", help="rerun the points that failed before")
+    sw.add_argument("--meshes", metavar="DIR", help="mesh cache shared by the points (default DIR/meshes)")
+    sw.add_argument("--report", action="store_true", help="rebuild the tables and plot from disk; run nothing")
+    sw.set_defaults(func=cmd_sweep)
     return p
 
 

@@ -35,3 +35,50 @@ def convergence_png(h, series: dict, path: Path) -> Path:
     fig.savefig(path, dpi=120)
     plt.close(fig)
     return path
+
+
+def sweep_png(x_label: str, panels: dict, path: Path, title: str = "") -> Path:
+    """One panel per observable against a swept value, one line per value of the other axes.
+
+    Parameters
+    ----------
+    x_label : name of the swept key on the x axis.
+    panels : observable name -> list of (line label, x values, y values, y standard errors);
+        x values may be numbers (log axis when positive and spanning more than a factor 20) or
+        labels (categorical).
+    path : PNG file written.
+    title : figure title.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    n = len(panels)
+    cols = min(3, n)
+    rows = -(-n // cols)
+    fig, axes = plt.subplots(rows, cols, figsize=(4.2 * cols, 3.2 * rows), squeeze=False)
+    for ax, (name, lines) in zip(axes.flat, panels.items()):
+        xs_all = [x for _, xs, _, _ in lines for x in xs]
+        numeric = all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in xs_all)
+        cats = list(dict.fromkeys(str(x) for x in xs_all))
+        for label, xs, ys, err in lines:
+            xv = np.asarray(xs, dtype=float) if numeric else np.array([cats.index(str(x)) for x in xs], dtype=float)
+            ax.errorbar(xv, np.asarray(ys, dtype=float), yerr=np.asarray(err, dtype=float), fmt="o-", ms=4,
+                        capsize=3, label=label or None)
+        if numeric and min(xs_all) > 0 and max(xs_all) > 20 * min(xs_all):
+            ax.set_xscale("log")
+        if not numeric:
+            ax.set_xticks(range(len(cats)), cats)
+        ax.set(xlabel=x_label, title=name)
+        ax.grid(alpha=0.3)
+        if any(label for label, *_ in lines):
+            ax.legend(fontsize=7)
+    for ax in list(axes.flat)[n:]:
+        ax.set_visible(False)
+    if title:
+        fig.suptitle(title, fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+    return Path(path)
