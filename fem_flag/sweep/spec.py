@@ -167,28 +167,27 @@ def sweep_from_dict(data: dict, base_dir: Path | None = None, text: str = "", pa
         source = str(Path(base_dir) / source)
     try:
         base = load_scene(source)
-        base = base.with_updates(**_nest(fixed)) if fixed else base
     except SceneError as err:
-        raise SweepError(f"{'set' if fixed else 'scene'}: {err}") from None
-    if repeats > 1 and base.polymer.model not in ("hookean", "fene"):
-        raise SweepError(f"sweep.repeats = {repeats}: replicas differ by polymer.seed, which only dumbbell "
-                         "scenes have (a deterministic scene needs repeats = 1)")
+        raise SweepError(f"scene: {err}") from None
     if repeats > 1 and "polymer.seed" in axes:
         raise SweepError("axes.'polymer.seed': sweep.repeats sets the seeds; sweep the seed or repeat, not both")
     points: list[Point] = []
     seen: dict[str, int] = {}
     for i, values in enumerate(_combinations(axes, mode)):
-        label = ", ".join(f"{k} = {v!r}" for k, v in values.items()) or "the scene"
+        label = ", ".join(f"{k} = {v!r}" for k, v in values.items())
+        where = f"axes: point {i} ({label})" if label else "set"
         try:
-            scene = base.with_updates(**_nest(values)) if values else base
+            scene = base.with_updates(**_nest({**fixed, **values})) if fixed or values else base
         except SceneError as err:
-            raise SweepError(f"axes: point {i} ({label}): {err}") from None
+            raise SweepError(f"{where}: {err}") from None
+        if repeats > 1 and scene.polymer.model not in ("hookean", "fene"):
+            raise SweepError(f"sweep.repeats = {repeats}: replicas differ by polymer.seed, which only dumbbell "
+                             "scenes have (a deterministic scene needs repeats = 1)")
         for r in range(repeats):
             sc = scene.with_updates(polymer={"seed": scene.polymer.seed + r}) if repeats > 1 else scene
             p = Point(index=i, values=values, repeat=r, scene=sc)
             if p.hash in seen:
-                raise SweepError(f"axes: point {i} ({label}) is the same scene as point {seen[p.hash]}: "
-                                 "repeated values")
+                raise SweepError(f"{where} is the same scene as point {seen[p.hash]}: repeated values")
             seen[p.hash] = i
             points.append(p)
     return Sweep(scene=data["scene"], fixed=fixed, axes=axes, mode=mode, repeats=repeats, points=points,
