@@ -243,3 +243,9 @@ def test_dumbbell_sweep_one_or_two_workers_bit_identical_and_resumed(tmp_path, m
     two, one = table(tmp_path / "two"), table(tmp_path / "one")
     assert [r["status"] for r in one] == ["done", "done"] and "U_over_U0_se" in one[0]
     assert one == two
+
+
+@pytest.mark.parametrize("file", sorted((REPO / "studies" / "sweeps").glob("*.toml")), ids=lambda p: p.name)
+def test_example_sweep_files_are_valid(file):
+    sweep = load_sweep(file)
+    assert sweep.points and len({p.hash for p in sweep.points}) == len(sweep.points)
