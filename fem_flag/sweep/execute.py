@@ -93,8 +93,9 @@ def plan_cluster(workers: int | None = None, threads: int | None = None, address
 
 
 def thread_env(threads: int) -> dict:
-    """Environment of a worker process with ``threads`` numerical threads."""
-    return {v: str(threads) for v in THREAD_VARS}
+    """Environment of a worker process with ``threads`` numerical threads (and no progress bars:
+    the workers share the terminal of the sweep)."""
+    return {**{v: str(threads) for v in THREAD_VARS}, "TQDM_DISABLE": "1"}
 
 
 def _client(plan: ClusterPlan):
