@@ -44,6 +44,13 @@ with tempfile.TemporaryDirectory() as d:
         run(p.scene, out=Path(d) / p.hash, cache_dir=meshes)
 """
 
+MESH = """
+import sys
+from fem_flag.sweep import load_sweep
+from fem_flag.sweep.execute import build_mesh
+build_mesh(load_sweep(sys.argv[1]).points[0].scene, sys.argv[2])
+"""
+
 
 def sweep_file(path: Path, points: int, h_body: float) -> Path:
     penalties = [10 ** (-4 - 3 * i / max(1, points - 1)) for i in range(points)]
@@ -65,7 +72,7 @@ def timed(cmd: list[str], threads: int, meshes: Path) -> float:
     env = {**os.environ, **{v: str(threads) for v in THREAD_VARS}, "PYTHONPATH": str(REPO),
            "FEM_FLAG_MESH_DIR": str(meshes)}
     t0 = time.perf_counter()
-    res = subprocess.run(cmd, cwd=REPO, env=env, capture_output=True, text=True)
+    res = subprocess.run(cmd, cwd=REPO, env=env, capture_output=True, text=True, check=False)
     wall = time.perf_counter() - t0
     if res.returncode:
         sys.exit(f"failed: {' '.join(cmd)}\n{res.stderr[-3000:]}")
@@ -83,9 +90,7 @@ def main() -> None:
         tmp = Path(tmp)
         file, meshes = sweep_file(tmp / "bench.toml", args.points, args.h_body), tmp / "meshes"
         # the mesh, once, outside every timing
-        timed([py, "-c", "import sys; from fem_flag.sweep import load_sweep; from fem_flag.sweep.execute import "
-               "build_mesh; build_mesh(load_sweep(sys.argv[1]).points[0].scene, sys.argv[2])", str(file), str(meshes)],
-              1, meshes)
+        timed([py, "-c", MESH, str(file), str(meshes)], 1, meshes)
         walls = {
             "serial, 1 thread": timed([py, "-c", SERIAL, str(file), str(meshes)], 1, meshes),
             "serial, 2 threads": timed([py, "-c", SERIAL, str(file), str(meshes)], 2, meshes),

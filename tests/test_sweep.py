@@ -19,8 +19,15 @@ from pathlib import Path
 
 import pytest
 
-from fem_flag.sweep import (SweepError, combine_repeats, load_sweep, plan_cluster, point_state, run_point,
-                            sweep_from_dict)
+from fem_flag.sweep import (
+    SweepError,
+    combine_repeats,
+    load_sweep,
+    plan_cluster,
+    point_state,
+    run_point,
+    sweep_from_dict,
+)
 from fem_flag.sweep.execute import THREAD_VARS
 from fem_flag.sweep.report import scalar_observables
 
@@ -61,7 +68,7 @@ def env(meshes: Path) -> dict:
 
 def cli(args: list[str], meshes: Path, **kw) -> subprocess.CompletedProcess:
     return subprocess.run([sys.executable, "-m", "fem_flag.cli", *args], cwd=REPO, env=env(meshes),
-                          capture_output=True, text=True, timeout=600, **kw)
+                          capture_output=True, text=True, timeout=600, check=False, **kw)
 
 
 def sweep_cli(file: Path, out: Path, meshes: Path, *extra: str) -> subprocess.CompletedProcess:
@@ -233,7 +240,7 @@ def test_dumbbell_sweep_one_or_two_workers_bit_identical_and_resumed(tmp_path, m
             "p = load_sweep(sys.argv[1]).points[0]; "
             "run(p.scene.with_updates(time={'t_end': 0.06}), out=sys.argv[2], cache_dir=sys.argv[3])")
     res = subprocess.run([sys.executable, "-c", code, str(file), str(short), str(meshes)], cwd=REPO, env=env(meshes),
-                         capture_output=True, text=True, timeout=600)
+                         capture_output=True, text=True, timeout=600, check=False)
     assert res.returncode == 0, res.stderr[-2000:]
     (short / "results.json").unlink()
     assert point_state(short, p.hash, "0.1.0") == "interrupted"

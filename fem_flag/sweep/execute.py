@@ -26,8 +26,17 @@ from .spec import Point, Sweep, SweepError, mesh_key
 
 logger = logging.getLogger(__name__)
 
-__all__ = ["ClusterPlan", "plan_cluster", "thread_env", "point_state", "run_point", "build_mesh", "run_sweep",
-           "Progress", "package_version"]
+__all__ = [
+    "ClusterPlan",
+    "Progress",
+    "build_mesh",
+    "package_version",
+    "plan_cluster",
+    "point_state",
+    "run_point",
+    "run_sweep",
+    "thread_env",
+]
 
 #: Environment variables that set the thread count of the numerical libraries of a worker.
 THREAD_VARS = ("NUMBA_NUM_THREADS", "MKL_NUM_THREADS", "OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS")

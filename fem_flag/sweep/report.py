@@ -24,7 +24,7 @@ from .spec import Sweep
 
 logger = logging.getLogger(__name__)
 
-__all__ = ["scalar_observables", "collect_rows", "combine_repeats", "write_report"]
+__all__ = ["collect_rows", "combine_repeats", "scalar_observables", "write_report"]
 
 #: Status of a point directory as reported in the tables.
 STATUS = {"done": "done", "failed": "failed", "interrupted": "interrupted", "todo": "pending"}
@@ -177,7 +177,7 @@ def write_report(sweep: Sweep, out: str | Path, cluster: dict | None = None, inv
         File kind -> path.
     """
     from ..io.results import write_json
-    from ..provenance import package_versions, git_revision
+    from ..provenance import git_revision, package_versions
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -189,7 +189,7 @@ def write_report(sweep: Sweep, out: str | Path, cluster: dict | None = None, inv
     doc = {
         "sweep": sweep.to_dict(),
         "provenance": {"versions": package_versions(), "git_revision": git_revision(),
-                       "created": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")},
+                       "created": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds")},
         "cluster": cluster if cluster is not None else before.get("cluster"),
         "last_run": invocation if invocation is not None else before.get("last_run"),
         "status": counts,

@@ -25,11 +25,19 @@ import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 
-from ..scene import HelixGeometry, Scene, SceneError, SheetGeometry, SpheroidGeometry, TimeSpec, load_scene
+from ..scene import (
+    HelixGeometry,
+    Scene,
+    SceneError,
+    SheetGeometry,
+    SpheroidGeometry,
+    TimeSpec,
+    load_scene,
+)
 
 logger = logging.getLogger(__name__)
 
-__all__ = ["SweepError", "Sweep", "Point", "load_sweep", "sweep_from_dict", "mesh_key"]
+__all__ = ["Point", "Sweep", "SweepError", "load_sweep", "mesh_key", "sweep_from_dict"]
 
 #: Top-level keys of a sweep file and the keys of its [sweep] table.
 FILE_KEYS = ("scene", "set", "axes", "sweep")
