@@ -187,8 +187,11 @@ def failure_record(scene_hash: str, reason: str, wall: float | None, version: st
 
 def run_point(scene, out: str, cache_dir: str, resume: bool = False, threads: int | None = None,
               mesh: str | None = None) -> dict:
-    """Run one point (a :class:`~fem_flag.scene.Scene`) into ``out`` and write its point.json; a Dask task (``mesh`` only orders it
-    after its mesh task).  A failure is recorded with its reason and returned, not raised.
+    """Run one point (a :class:`~fem_flag.scene.Scene`) into ``out`` and write its point.json.
+
+    A Dask task: ``mesh`` (the result of the point's mesh task) only orders it after that task.
+    A failure is recorded with its reason (one line; the traceback in ``out/error.txt``) and
+    returned, not raised, so that the other points run on.
 
     Returns
     -------
@@ -202,6 +205,7 @@ def run_point(scene, out: str, cache_dir: str, resume: bool = False, threads: in
 
     _set_threads(threads)
     out_dir, version, t0 = Path(out), package_version(), time.perf_counter()
+    out_dir.mkdir(parents=True, exist_ok=True)
     record = {"scene_hash": scene.hash(), "version": version, "resumed": False, "worker_pid": os.getpid()}
     try:
         try:
