@@ -39,8 +39,12 @@ class OutputError(ValueError):
 #: Files whose presence marks an output directory as holding an earlier run.
 RUN_FILES = ("results.json", "checkpoint.h5", "results.partial.json", "breakdown.json")
 
+
 def prepare_output(out: Path, resume: bool, force: bool) -> None:
     """Refuse to overwrite an earlier run unless asked; check the directory can be written.
+
+    When overwriting, the earlier run's results, checkpoint and reports are removed first, so that
+    nothing of it can be mistaken for the new run's.
 
     Raises
     ------
@@ -55,6 +59,9 @@ def prepare_output(out: Path, resume: bool, force: bool) -> None:
     if held and not (resume or force):
         raise OutputError(f"{out} holds an earlier run ({', '.join(held)}): --resume continues it, "
                           f"--force overwrites it")
+    if held and not resume:  # overwriting: no stale checkpoint or report of the earlier run may remain
+        for f in held:
+            (out / f).unlink()
     try:
         out.mkdir(parents=True, exist_ok=True)
         with tempfile.NamedTemporaryFile(dir=out, prefix=".write-test-"):

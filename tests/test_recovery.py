@@ -205,3 +205,20 @@ def test_oldroyd_sigkill_then_resume_is_bit_identical(tmp_path):
     assert ra["observables"] == rb["observables"] and ra["series"] == rb["series"]
     va, vb = (meshio.read(x / "fields.vtu") for x in (ref, out))
     assert np.array_equal(va.point_data["tau_p"], vb.point_data["tau_p"])
+
+
+def test_prepare_output_refuses_resumes_and_overwrites(tmp_path):
+    from fem_flag.runner import OutputError, prepare_output
+
+    out = tmp_path / "run"
+    prepare_output(out, resume=False, force=False)  # a new directory is created and writable
+    (out / "results.json").write_text("{}")
+    (out / "checkpoint.h5").write_bytes(b"old")
+    with pytest.raises(OutputError, match="--resume continues it, --force overwrites it"):
+        prepare_output(out, resume=False, force=False)
+    prepare_output(out, resume=True, force=False)  # resuming keeps everything
+    assert (out / "checkpoint.h5").exists()
+    prepare_output(out, resume=False, force=True)  # overwriting leaves nothing of the earlier run
+    assert not (out / "checkpoint.h5").exists() and not (out / "results.json").exists()
+    with pytest.raises(OutputError, match="holds no checkpoint"):
+        prepare_output(out, resume=True, force=False)
