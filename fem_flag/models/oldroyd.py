@@ -59,7 +59,6 @@ class OldroydStepper:
     def __init__(self, sol, observe, dt: float, t_end: float, meta: dict | None = None):
         self.sol, self.observe, self.dt, self.t_end = sol, observe, float(dt), float(t_end)
         self.n_steps = int(round(t_end / dt))
-        self._tol = 1e-12 * max(1.0, abs(t_end))
         self.meta = dict(meta or {"model": OldroydModel.name})
 
     @property
@@ -67,14 +66,12 @@ class OldroydStepper:
         return self.sol.steps
 
     def done(self) -> bool:
-        if self.sol.time >= self.t_end - self._tol:
-            return True
-        return min(self.dt, self.t_end - self.sol.time) < 1e-9 * self.dt
+        return self.sol.next_step(self.t_end, self.dt) is None
 
     def advance(self) -> tuple[float, dict]:
         sol = self.sol
         try:
-            sol.step(min(self.dt, self.t_end - sol.time))
+            sol.step(sol.next_step(self.t_end, self.dt))
             sol.check()
         except ViscoelasticBreakdown as e:
             raise PolymerBlowUp(sol.steps, f"Oldroyd-B: {e}", details={

@@ -424,6 +424,14 @@ class OldroydBSolver:
         self.time += dt
         self.steps += 1
 
+    def next_step(self, t_end: float, dt: float) -> float | None:
+        """The next step towards ``t_end``: ``dt``, the shortened last one that lands on it, or
+        None when ``t_end`` is reached (within 1e-12 relative, or a remainder below 1e-9 dt)."""
+        if self.time >= t_end - 1e-12 * max(1.0, abs(t_end)):
+            return None
+        h = min(dt, t_end - self.time)
+        return None if h < 1e-9 * dt else h
+
     def run(self, t_end: float, dt: float, monitor_every: int = 10, callback=None) -> Monitor:
         """Step until ``t_end`` (the last step is shortened to land on it).
 
@@ -433,13 +441,10 @@ class OldroydBSolver:
         Returns ``self.monitor``.
         """
         n = 0
-        while self.time < t_end - 1e-12 * max(1.0, abs(t_end)):
-            h = min(dt, t_end - self.time)
-            if h < 1e-9 * dt:
-                break
+        while (h := self.next_step(t_end, dt)) is not None:
             self.step(h)
             n += 1
-            last = self.time >= t_end - 1e-12 * max(1.0, abs(t_end))
+            last = self.next_step(t_end, dt) is None
             if n % monitor_every == 0 or last:
                 self.check()
                 if callback is not None:
