@@ -224,23 +224,17 @@ class StructureSampler(Operation):
 
     def checkpoint_state(self) -> dict:
         """The sums so far, for a checkpoint (a resumed run then averages the same snapshots)."""
-        m = self.on_mesh
-        out = {"mesh_sums": m.sums, "mesh_snapshots": m.snapshots, "mesh_times": np.asarray(m.times, dtype=float)}
-        if m._cells is not None:
-            out["mesh_cells"] = m._cells
+        out = {f"mesh_{k}": v for k, v in self.on_mesh.state().items()}
         for k, v in self.acc.items():
             out[f"bins_{k}"] = np.asarray(v, dtype=float) if k == "times" else v
         return out
 
     def restore(self, state: dict) -> None:
         """Continue from :meth:`checkpoint_state` (keys without the ``structure.`` prefix)."""
-        m = self.on_mesh
-        if "mesh_sums" not in state:
+        mesh = {k[5:]: v for k, v in state.items() if k.startswith("mesh_")}
+        if not mesh:
             return
-        m.sums = np.array(state["mesh_sums"], dtype=float)
-        m.snapshots = int(state["mesh_snapshots"])
-        m.times = [float(t) for t in np.atleast_1d(state["mesh_times"])]
-        m._cells = np.array(state["mesh_cells"]) if "mesh_cells" in state else None
+        self.on_mesh.restore(mesh)
         for k, v in state.items():
             if k.startswith("bins_"):
                 name = k[5:]

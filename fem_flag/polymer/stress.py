@@ -170,6 +170,20 @@ class MeshStructure:
         self.snapshots += 1
         self.times.append(float(t))
 
+    def state(self) -> dict:
+        """The sums so far (numpy arrays and scalars), for a checkpoint."""
+        out = {"sums": self.sums, "snapshots": self.snapshots, "times": np.asarray(self.times, dtype=float)}
+        if self._cells is not None:
+            out["cells"] = self._cells
+        return out
+
+    def restore(self, state: dict) -> None:
+        """Continue from :meth:`state`: later snapshots add to the same sums."""
+        self.sums = np.array(state["sums"], dtype=float)
+        self.snapshots = int(state["snapshots"])
+        self.times = [float(t) for t in np.atleast_1d(state["times"])]
+        self._cells = np.array(state["cells"]) if "cells" in state else None
+
     def fields(self) -> dict:
         """Vertex fields: ``polymer_density`` (n/n_sim), ``tau_p`` (n_v, 6: xx yy zz xy xz yz),
         ``tau_p_trace``, ``tau_p_n1`` (τ_θθ − τ_rr), all normalised as the class doc."""
