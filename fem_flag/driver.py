@@ -22,6 +22,7 @@ import numpy as np
 from .cases import CASES
 from .errors import NonFiniteResult
 from .models import MODELS
+from .numbers import finite
 from .provenance import provenance
 from .scene import Scene
 
@@ -65,19 +66,6 @@ class RunResult:
         return out
 
 
-def _non_finite(obs: dict, where: str = "") -> list[str]:
-    """Dotted names of the NaN/±Inf floats in ``obs`` (None, an error that could not be
-    estimated, is not one)."""
-    bad = []
-    for k, v in obs.items():
-        key = f"{where}{k}"
-        if isinstance(v, dict):
-            bad += _non_finite(v, key + ".")
-        elif isinstance(v, float) and not np.isfinite(v):
-            bad.append(key)
-    return bad
-
-
 class Driver:
     """Run one scene: ``Driver(scene).run(operations=...)``.
 
@@ -102,7 +90,8 @@ class Driver:
         timings["mesh"] = time.perf_counter() - t0
         logger.info("mesh: %d cells (%s)", bm.stats["cells"], "cached" if bm.stats.get("cached") else "generated")
         out = self.model.run(self.scene, self.case, bm, timings, operations=operations, **model_options)
-        bad = _non_finite(out.observables)
+        bad: list = []
+        finite(out.observables, replaced=bad)  # None (an error that could not be estimated) is fine
         if bad:
             raise NonFiniteResult(0, f"non-finite observable {bad[0]} (the solve failed: check the mesh "
                                      f"and flow.penalty)", details={"cause": "non-finite observable"})

@@ -63,7 +63,6 @@ class OldroydPlan:
     core_solver: object = None
     mesh_info: dict | None = None
     solver_info: dict | None = None
-    fields_u_p: dict | None = None
 
 
 @dataclass

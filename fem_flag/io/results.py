@@ -7,12 +7,13 @@ from __future__ import annotations
 
 import json
 import logging
-import math
 import os
 import tempfile
 from pathlib import Path
 
 import numpy as np
+
+from ..numbers import finite
 
 logger = logging.getLogger(__name__)
 
@@ -25,24 +26,6 @@ def _default(o):
     if isinstance(o, Path):
         return str(o)
     raise TypeError(f"not JSON serialisable: {type(o)}")
-
-
-def finite(obj, where: str = "", replaced: list | None = None):
-    """``obj`` with every NaN/±Inf (float, numpy scalar or array entry) replaced by ``None``;
-    the dotted paths of the replacements are appended to ``replaced``."""
-    if isinstance(obj, dict):
-        return {k: finite(v, f"{where}.{k}" if where else str(k), replaced) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [finite(v, f"{where}[{i}]", replaced) for i, v in enumerate(obj)]
-    if isinstance(obj, np.ndarray):
-        return finite(obj.tolist(), where, replaced)
-    if isinstance(obj, np.generic):
-        obj = obj.item()
-    if isinstance(obj, float) and not math.isfinite(obj):
-        if replaced is not None:
-            replaced.append(where)
-        return None
-    return obj
 
 
 def write_json(data: dict, path: Path) -> Path:

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 
 @dataclass
@@ -20,4 +20,3 @@ class ModelOutput:
     structure: dict | None = None
     problem: object = None
     solver: object = None
-    extra: dict = field(default_factory=dict)
