@@ -23,6 +23,7 @@ import numpy as np
 from scipy.optimize import minimize_scalar
 
 from fem_flag.analytic import swimming
+from fem_flag.studies import literate
 
 n_ws = [6, 10, 14, 20]  # flagellar wavelengths n_w [-]; the checks need 6 and 20 among them
 lam_min, lam_max = 1.0, 6.0  # Λ = η_c/η_s range of the curves [-]
@@ -38,10 +39,7 @@ SMALL = {"n_lam": 21, "full": False}
 
 def settings(**overrides) -> SimpleNamespace:
     """The Parameters above with ``overrides`` applied (an unknown name is an error)."""
-    unknown = set(overrides) - set(PARAMETERS)
-    if unknown:
-        raise TypeError(f"unknown parameters: {sorted(unknown)}")
-    return SimpleNamespace(**{**{k: globals()[k] for k in PARAMETERS}, **overrides})
+    return literate.settings(globals(), PARAMETERS, overrides)
 
 
 # %% [markdown]

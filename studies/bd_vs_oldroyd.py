@@ -64,6 +64,7 @@ from fem_flag.errors import PolymerBlowUp
 from fem_flag.polymer.params import PolymerParams
 from fem_flag.runner import simulate_coupled
 from fem_flag.scene import scene_from_dict
+from fem_flag.studies import literate
 
 de = [0.5, 1.0]  # Deborah numbers De = λω [-]
 dumbbells = 20000  # simulated dumbbells [-]
@@ -89,10 +90,7 @@ KEYS = ("U_over_U0", "N_over_N0")
 
 def settings(**overrides) -> SimpleNamespace:
     """The Parameters above with ``overrides`` applied (an unknown name is an error)."""
-    unknown = set(overrides) - set(PARAMETERS)
-    if unknown:
-        raise TypeError(f"unknown parameters: {sorted(unknown)}")
-    return SimpleNamespace(**{**{k: globals()[k] for k in PARAMETERS}, **overrides})
+    return literate.settings(globals(), PARAMETERS, overrides)
 
 
 # %% [markdown]

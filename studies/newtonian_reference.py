@@ -25,6 +25,7 @@ from types import SimpleNamespace
 
 from fem_flag import load_scene, run
 from fem_flag.analytic import rft, spheroid
+from fem_flag.studies import literate
 
 a, b = 0.35, 1.0  # spheroid semi-axes, equatorial and polar [length]; those of the spheroid scenes
 phi = 0.27 * math.pi  # helix pitch angle [rad]; that of the helix scene
@@ -41,10 +42,7 @@ SMALL = {"mesh": {"rotation": {"h_body": 0.16, "h_far": 2.0}, "translation": {"h
 
 def settings(**overrides) -> SimpleNamespace:
     """The Parameters above with ``overrides`` applied (an unknown name is an error)."""
-    unknown = set(overrides) - set(PARAMETERS)
-    if unknown:
-        raise TypeError(f"unknown parameters: {sorted(unknown)}")
-    return SimpleNamespace(**{**{k: globals()[k] for k in PARAMETERS}, **overrides})
+    return literate.settings(globals(), PARAMETERS, overrides)
 
 
 # %% [markdown]

@@ -36,6 +36,7 @@ import numpy as np
 
 from fem_flag.mesh.channel import cylinder_channel_mesh
 from fem_flag.polymer.oldroyd import OldroydBSolver, ViscoelasticBreakdown
+from fem_flag.studies import literate
 
 PUBLISHED = {0.0: 132.358, 0.1: 130.363, 0.3: 123.193, 0.6: 117.775}  # K(Wi), see the docstring [-]
 BETA, R, U, H = 0.59, 1.0, 1.0, 2.0  # viscosity ratio [-], cylinder radius, mean inflow, channel half-width
@@ -57,10 +58,7 @@ SMALL = {"levels": [0.2], "wis": [0.0, 0.1, 0.3], "full": False}
 
 def settings(**overrides) -> SimpleNamespace:
     """The Parameters above with ``overrides`` applied (an unknown name is an error)."""
-    unknown = set(overrides) - set(PARAMETERS)
-    if unknown:
-        raise TypeError(f"unknown parameters: {sorted(unknown)}")
-    return SimpleNamespace(**{**{k: globals()[k] for k in PARAMETERS}, **overrides})
+    return literate.settings(globals(), PARAMETERS, overrides)
 
 
 # %% [markdown]

@@ -24,6 +24,7 @@ import numpy as np
 
 from fem_flag.mesh.channel import cylinder_channel_mesh
 from fem_flag.polymer.oldroyd import OldroydBSolver, ViscoelasticBreakdown
+from fem_flag.studies import literate
 
 eta_s, eta_p, Wi = 0.59, 0.41, 0.3  # solvent and polymer viscosity [η_0], Wi = λU/R [-]; R = U = 1, so λ = Wi
 h_cyl, h_far, growth = 0.1, 0.5, 0.3  # element size at the cylinder and far away [R], size growth rate [-]
@@ -43,10 +44,7 @@ SMALL = {"h_cyl": 0.2, "t_end": 0.05, "monitor_every": 10, "full": False}
 
 def settings(**overrides) -> SimpleNamespace:
     """The Parameters above with ``overrides`` applied (an unknown name is an error)."""
-    unknown = set(overrides) - set(PARAMETERS)
-    if unknown:
-        raise TypeError(f"unknown parameters: {sorted(unknown)}")
-    return SimpleNamespace(**{**{k: globals()[k] for k in PARAMETERS}, **overrides})
+    return literate.settings(globals(), PARAMETERS, overrides)
 
 
 # %% [markdown]

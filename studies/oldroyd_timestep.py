@@ -38,6 +38,7 @@ from types import SimpleNamespace
 import numpy as np
 
 from fem_flag import load_scene, run
+from fem_flag.studies import literate
 
 form = "log"  # "log": log-conformation form (first order); "stress": stress form (BDF2)
 mesh = "default"  # "default": the helix-newtonian scene's mesh; "coarse": r_f 0.2, box 6, h_body 0.1
@@ -57,10 +58,7 @@ KEYS = ("N_over_N0", "U_over_U0")
 
 def settings(**overrides) -> SimpleNamespace:
     """The Parameters above with ``overrides`` applied (an unknown name is an error)."""
-    unknown = set(overrides) - set(PARAMETERS)
-    if unknown:
-        raise TypeError(f"unknown parameters: {sorted(unknown)}")
-    return SimpleNamespace(**{**{k: globals()[k] for k in PARAMETERS}, **overrides})
+    return literate.settings(globals(), PARAMETERS, overrides)
 
 
 # %% [markdown]

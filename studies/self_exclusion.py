@@ -36,6 +36,7 @@ from fem_flag.cases import coupled_setup
 from fem_flag.polymer.params import PolymerParams
 from fem_flag.runner import simulate_coupled
 from fem_flag.scene import scene_from_dict
+from fem_flag.studies import literate
 
 h_bodies = (0.12, 0.08)  # element sizes at the spheroid, coarse then fine [b]
 h_far = 1.5  # element size far from the spheroid [b]
@@ -54,10 +55,7 @@ SMALL = {"h_bodies": (0.3, 0.2), "h_far": 2.0, "dumbbells": 1000, "t_end": 0.3, 
 
 def settings(**overrides) -> SimpleNamespace:
     """The Parameters above with ``overrides`` applied (an unknown name is an error)."""
-    unknown = set(overrides) - set(PARAMETERS)
-    if unknown:
-        raise TypeError(f"unknown parameters: {sorted(unknown)}")
-    return SimpleNamespace(**{**{k: globals()[k] for k in PARAMETERS}, **overrides})
+    return literate.settings(globals(), PARAMETERS, overrides)
 
 
 # %% [markdown]

@@ -40,6 +40,7 @@ import numpy as np
 from fem_flag import run
 from fem_flag.errors import PolymerBlowUp
 from fem_flag.scene import load_scene
+from fem_flag.studies import literate
 
 de = [0.25, 0.5, 1.0, 2.0, 4.0]  # Deborah numbers De = λω of the law sweep [-]
 amplitude = 0.1  # ε = b k of the law sweep [-] (ε² = 1 % is the size of the neglected terms)
@@ -64,10 +65,7 @@ SMALL = {"de": [0.5], "amplitudes": [0.2], "amplitude_de": 0.5, "dt": 0.1, "t_en
 
 def settings(**overrides) -> SimpleNamespace:
     """The Parameters above with ``overrides`` applied (an unknown name is an error)."""
-    unknown = set(overrides) - set(PARAMETERS)
-    if unknown:
-        raise TypeError(f"unknown parameters: {sorted(unknown)}")
-    return SimpleNamespace(**{**{k: globals()[k] for k in PARAMETERS}, **overrides})
+    return literate.settings(globals(), PARAMETERS, overrides)
 
 
 # %% [markdown]

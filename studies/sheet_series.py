@@ -41,6 +41,8 @@ from types import SimpleNamespace
 
 import sympy as sp
 
+from fem_flag.studies import literate
+
 max_order = 6  # highest power K of ε = b k carried [-]; the ε⁴ checks need K ≥ 4
 kinematics = ("transverse", "inextensible")  # the material-point kinematics compared; the checks need both
 full = True  # the settings the checks were written for (each check applies where its order is reached)
@@ -52,10 +54,7 @@ SMALL = {"max_order": 4, "full": False}
 
 def settings(**overrides) -> SimpleNamespace:
     """The Parameters above with ``overrides`` applied (an unknown name is an error)."""
-    unknown = set(overrides) - set(PARAMETERS)
-    if unknown:
-        raise TypeError(f"unknown parameters: {sorted(unknown)}")
-    return SimpleNamespace(**{**{k: globals()[k] for k in PARAMETERS}, **overrides})
+    return literate.settings(globals(), PARAMETERS, overrides)
 
 
 # %% [markdown]

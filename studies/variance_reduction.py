@@ -31,6 +31,7 @@ from fem_flag.cases import coupled_setup
 from fem_flag.polymer.params import PolymerParams
 from fem_flag.runner import simulate_coupled
 from fem_flag.scene import scene_from_dict
+from fem_flag.studies import literate
 
 des = (0.5, 1.0)  # Deborah numbers De = λω [-]
 dumbbells = 20000  # simulated dumbbells [-]
@@ -50,10 +51,7 @@ SMALL = {"des": (0.5,), "dumbbells": 2000, "t_end": 1.0, "full": False}
 
 def settings(**overrides) -> SimpleNamespace:
     """The Parameters above with ``overrides`` applied (an unknown name is an error)."""
-    unknown = set(overrides) - set(PARAMETERS)
-    if unknown:
-        raise TypeError(f"unknown parameters: {sorted(unknown)}")
-    return SimpleNamespace(**{**{k: globals()[k] for k in PARAMETERS}, **overrides})
+    return literate.settings(globals(), PARAMETERS, overrides)
 
 
 # %% [markdown]
