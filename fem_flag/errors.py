@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import signal
 from pathlib import Path
 
 
@@ -54,8 +55,6 @@ class Interrupted(RunStopped):
     the CLI exits with 128 + signum (130, 143)."""
 
     def __init__(self, step: int, signum: int, checkpoint: Path | None = None):
-        import signal
-
         self.signum = int(signum)
         name = signal.Signals(self.signum).name
         super().__init__(step, f"interrupted by {name}", checkpoint=checkpoint)
