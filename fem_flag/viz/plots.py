@@ -82,3 +82,45 @@ def sweep_png(x_label: str, panels: dict, path: Path, title: str = "") -> Path:
     fig.savefig(path, dpi=90)
     plt.close(fig)
     return Path(path)
+
+
+def tradeoff_png(panels: dict, path: Path, title: str = "", floors: dict | None = None) -> Path:
+    """Relative error against wall time, log-log, one panel per observable, the Pareto front joined
+    and its points labelled.
+
+    Parameters
+    ----------
+    panels : observable -> list of (label, knob, wall time s, relative error or None, on the front).
+    floors : observable -> relative uncertainty of the reference (a dashed line: errors below it
+        are not resolved).
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    n = len(panels)
+    fig, axes = plt.subplots(1, n, figsize=(5.2 * n, 4.2), squeeze=False)
+    for ax, (name, pts) in zip(axes.flat, panels.items()):
+        pts = [p for p in pts if p[3] is not None and p[3] > 0]
+        knobs = list(dict.fromkeys(p[1] for p in pts))
+        for j, knob in enumerate(knobs):
+            sel = [p for p in pts if p[1] == knob]
+            ax.loglog([p[2] for p in sel], [p[3] for p in sel], "o", ms=5, color=f"C{j % 10}", label=knob, alpha=0.8)
+        front = sorted((p for p in pts if p[4]), key=lambda p: p[2])
+        if front:
+            ax.loglog([p[2] for p in front], [p[3] for p in front], "k-", lw=1, label="Pareto front")
+            for p in front:
+                ax.annotate(p[0], (p[2], p[3]), textcoords="offset points", xytext=(4, 4), fontsize=6)
+        floor = (floors or {}).get(name)
+        if floor:
+            ax.axhline(floor, color="0.4", ls="--", lw=1, label="reference uncertainty")
+        ax.set(xlabel="wall time (s, mesh cached)", ylabel=f"relative error of {name}", title=name)
+        ax.grid(alpha=0.3, which="both")
+        ax.legend(fontsize=7)
+    if title:
+        fig.suptitle(title, fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path

@@ -1,0 +1,120 @@
+"""The speed–accuracy fronts of the README: four scenes through ``fem-flag study tradeoff``.
+
+The default helix (Newtonian), the rotating spheroid (Newtonian), an Oldroyd-B helix and a
+coupled (Hookean dumbbell) helix — the last two on the coarse helix (r_f = 0.2, box 6), where a
+configuration costs seconds to minutes on two cores.  Each scene's study lives in
+``studies/results/tradeoff/<scene>/`` (its rows are kept, so a rerun only runs what is missing)::
+
+    python studies/tradeoff_fronts.py [--only helix-newtonian] [--budget 1800]
+
+Checks (physics, not the numbers of one run): the torque converges under h_body refinement with
+an observed order between 1.5 and 3.5 (P2/P1 with a penalty body whose surface is straight-sided:
+second order expected); the torque error falls monotonically along the h_body ladder; halving the
+dumbbells raises the standard error of N/N0 by √2 (within the error of an error estimate from
+n_eff ≥ 30 samples, ±40 %); and every configuration either finished or failed with a reason.
+"""
+
+# %% [markdown]
+# ## Parameters
+
+# %%
+import argparse
+import math
+from pathlib import Path
+
+from fem_flag.scene import load_scene
+from fem_flag.studies import literate
+from fem_flag.studies.tradeoff import tradeoff_study, write_tradeoff
+
+ROOT = Path(__file__).resolve().parent
+scenes = ("spheroid-rotation", "helix-newtonian", "studies/scenes/helix-coarse-oldroyd.toml",
+          "studies/scenes/helix-coarse-hookean.toml")  # embedded names or TOML paths (from the repository root)
+out_root = ROOT / "results" / "tradeoff"  # one folder per scene
+budget = None  # seconds of new runs per scene; None: all configurations
+only = None  # run one scene (its name) only
+
+PARAMETERS = ("scenes", "out_root", "budget", "only")
+
+
+def settings(**overrides):
+    return literate.settings(globals(), PARAMETERS, overrides)
+
+
+# %% [markdown]
+# ## Run
+
+# %%
+def run_all(p) -> dict:
+    tables = {}
+    for source in p.scenes:
+        path = ROOT.parent / source if source.endswith(".toml") else source
+        scene = load_scene(path)
+        if p.only and scene.name != p.only:
+            continue
+        out = Path(p.out_root) / scene.name
+        table = tradeoff_study(scene, out, budget=p.budget)
+        write_tradeoff(table, out)
+        tables[scene.name] = table
+    return tables
+
+
+# %% [markdown]
+# ## Table
+
+# %%
+def show(tables: dict) -> None:
+    for name, t in tables.items():
+        print(f"\n## {name} ({t['family']})")
+        for obs, ref in t["reference"].items():
+            if ref.get("value") is not None:
+                print(f"reference {obs} = {ref['value']:.6g} ± {ref['uncertainty']:.2g} ({ref['method']})")
+        print(f"{'configuration':24s} {'time s':>8s} {'GB':>6s} " + " ".join(f"{'err ' + h:>14s}" for h in t["headline"]))
+        for r in t["rows"]:
+            if "failed" in r:
+                print(f"{r['label']:24s} failed: {r['failed']}")
+                continue
+            errs = " ".join(f"{r['errors'].get(h, float('nan')):14.2e}" for h in t["headline"])
+            mark = " *" if r.get("pareto") else ""
+            print(f"{r['label']:24s} {r['wall_s']:8.1f} {r['peak_memory_bytes'] / 1e9:6.2f} {errs}{mark}")
+
+
+# %% [markdown]
+# ## Checks
+
+# %%
+def check(tables: dict) -> None:
+    for name, t in tables.items():
+        assert all("failed" in r or "errors" in r for r in t["rows"]), name
+        if t["family"].startswith("newtonian"):
+            head = t["headline"][0]
+            order = t["reference"][head]["order"]
+            assert order is not None and 1.5 < order < 3.5, (name, order)
+            ladder = sorted((r for r in t["rows"] if r["knob"] == "h_body" and "failed" not in r),
+                            key=lambda r: -r["settings"]["mesh.h_body"])
+            errs = [r["errors"][head] for r in ladder]
+            assert all(a > b for a, b in zip(errs, errs[1:])), (name, errs)
+        if t["family"] == "dumbbells":
+            rows = {r["label"]: r for r in t["rows"] if "failed" not in r}
+            n = load_scene(ROOT.parent / "studies/scenes/helix-coarse-hookean.toml").polymer.dumbbells
+            full = next(r for r in t["rows"] if r["knob"] == "h_body" and "failed" not in r
+                        and math.isclose(r["settings"]["mesh.h_body"], t["scene"]["mesh"]["h_body"]))
+            half = rows.get(f"dumbbells={n // 2}")
+            if half is not None:
+                ratio = half["observables"]["N_over_N0_se"] / full["observables"]["N_over_N0_se"]
+                assert 0.6 * math.sqrt(2) < ratio < 1.4 * math.sqrt(2), ratio
+
+
+def main(**overrides) -> dict:
+    p = settings(**overrides)
+    tables = run_all(p)
+    show(tables)
+    check(tables)
+    return tables
+
+
+if __name__ == "__main__":
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--only")
+    ap.add_argument("--budget", type=float)
+    a = ap.parse_args()
+    main(only=a.only, budget=a.budget)
