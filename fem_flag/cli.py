@@ -17,6 +17,7 @@ from __future__ import annotations
 import argparse
 import json
 import logging
+import math
 import sys
 from pathlib import Path
 
@@ -62,6 +63,23 @@ def _parse_set(items: list[str]) -> dict:
 def _scene(args):
     scene = load_scene(args.scene)
     overrides = _parse_set(getattr(args, "set", None))
+    level = getattr(args, "accuracy", None)
+    if level:
+        # --accuracy overrides the scene file's own settings of the preset's keys; --set overrides both
+        from .presets import fill
+        from .scene import scene_from_dict
+
+        d = scene.model_dump(mode="json", exclude_unset=True)
+        minimal = {"geometry": d["geometry"], "polymer": {"model": (d.get("polymer") or {}).get("model", "none")}}
+        try:
+            keys = fill(minimal, level)[1]["filled"] if minimal["polymer"]["model"] != "auto" else []
+        except KeyError as err:
+            raise SceneError(err.args[0]) from None
+        for dotted in keys:
+            section, key = dotted.split(".", 1)
+            (d.get(section) or {}).pop(key, None)
+        d["run"] = {**(d.get("run") or {}), "accuracy": level}
+        scene = scene_from_dict(d)
     return scene.with_updates(**overrides) if overrides else scene
 
 
@@ -88,15 +106,44 @@ def cmd_run(args) -> int:
     scene = _scene(args)
     out = Path(args.out) if args.out else Path("results") / scene.name
     args.out_dir = out
-    res = run(scene, out=out, resume=args.resume, overwrite=args.force, force_memory=args.force)
+    res = run(scene, out=out, resume=args.resume, overwrite=args.force, force_memory=args.force,
+              announce=lambda text: print(text, file=sys.stderr, flush=True))
+    if res.auto is not None:
+        print("auto: chose " + res.auto["model"] + ": " + "; ".join(res.auto["reasons"]), file=sys.stderr)
     print(json.dumps({"observables": res.observables, "mesh": res.mesh_info, "timings": res.timings}, indent=2))
     print(f"results written to {out}/results.json", file=sys.stderr)
+    return 0
+
+
+def cmd_plan(args) -> int:
+    from .driver import Driver
+    from .plan import format_plan, plan
+
+    driver = Driver(_scene(args))  # resolves polymer.model = "auto"
+    if driver.auto is not None:
+        print("auto: chose " + driver.auto["model"] + ": " + "; ".join(driver.auto["reasons"]))
+    p = plan(driver.scene)
+    print(format_plan(p))
+    if not p.fits_memory:
+        print("plan: the factorisation does not fit in the available memory: `fem-flag run` refuses it "
+              "before meshing (--force tries anyway)")
     return 0
 
 
 def cmd_study(args) -> int:
     scene = _scene(args)
     out = Path(args.out) if args.out else Path("results") / f"{scene.name}-{args.study}"
+    if args.study == "tradeoff":
+        from .studies.tradeoff import tradeoff_study, write_tradeoff
+
+        if args.budget is not None and not (args.budget > 0 and math.isfinite(args.budget)):
+            raise SceneError("--budget must be a positive number of seconds")
+        table = tradeoff_study(scene, out, budget=args.budget)
+        files = write_tradeoff(table, out)
+        print(json.dumps({"family": table["family"], "reference": table["reference"], "pareto": table["pareto"],
+                          "skipped": table["skipped"]}, indent=2))
+        print("written: " + ", ".join(str(f) for f in files.values()), file=sys.stderr)
+        return 0
     if args.study == "refine":
         from .studies.refine import refinement_study, write_refinement
 
@@ -200,15 +247,25 @@ def build_parser() -> argparse.ArgumentParser:
                    help="continue the run in --out from its checkpoint.h5 (only time.t_end and [output] may change)")
     r.add_argument("--force", action="store_true",
                    help="overwrite an earlier run in --out, and factorise even above the memory estimate")
+    r.add_argument("--accuracy", choices=["draft", "standard", "fine"],
+                   help="measured settings for 2 %%, 0.5 %% or 0.1 %% in the headline observable (README, Accuracy presets)")
     r.set_defaults(func=cmd_run)
 
-    st = sub.add_parser("study", help="refinement or penalty study")
-    st.add_argument("study", choices=["refine", "penalty"])
+    pl = sub.add_parser("plan", help="estimate a run's cells, unknowns, memory and time (no meshing)")
+    pl.add_argument("scene", nargs="?", default=DEFAULT_SCENE, help="TOML path or embedded scene name")
+    pl.add_argument("--set", action="append", metavar="SECTION.KEY=VALUE", help="override a scene key")
+    pl.add_argument("--accuracy", choices=["draft", "standard", "fine"], help="as for run")
+    pl.set_defaults(func=cmd_plan)
+
+    st = sub.add_parser("study", help="refinement, penalty or speed-accuracy (tradeoff) study")
+    st.add_argument("study", choices=["refine", "penalty", "tradeoff"])
     st.add_argument("scene", help="TOML path or embedded scene name")
     st.add_argument("--levels", type=int, default=3, help="refinement levels (h_body halved each)")
     st.add_argument("--refine", choices=["body", "all"], default="body",
                     help="halve h_body only (default) or h_body and h_far")
     st.add_argument("--eps", nargs="+", default=["1e-4", "1e-5", "1e-6", "1e-7"], help="penalty values")
+    st.add_argument("--budget", type=float, default=None,
+                    help="tradeoff: seconds of runs after which no new configuration starts (resumable)")
     st.add_argument("--out", help="output directory")
     st.add_argument("--set", action="append", metavar="SECTION.KEY=VALUE", help="override a scene key")
     st.set_defaults(func=cmd_study)

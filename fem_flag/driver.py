@@ -19,6 +19,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .auto import choose
 from .cases import CASES
 from .errors import NonFiniteResult
 from .models import MODELS
@@ -48,6 +49,8 @@ class RunResult:
     body_mesh: object = field(repr=False, default=None)
     solver: object = field(repr=False, default=None)  # the factored solver, reusable for more right-hand sides
     view: dict = field(repr=False, default_factory=dict)  # how the case frames its pictures
+    auto: dict | None = None  # polymer.model = "auto": the model chosen and why (fem_flag.auto)
+    plan: dict | None = None  # the cost estimated before the run (fem_flag.plan), beside what it cost
 
     def to_dict(self) -> dict:
         """results.json: scene, observables, mesh, solver, timings, provenance (+ polymer, series)."""
@@ -59,6 +62,13 @@ class RunResult:
             "timings": self.timings,
             "provenance": provenance(self.scene),
         }
+        accuracy = self.scene.accuracy_record()
+        if accuracy is not None:
+            out["accuracy"] = accuracy
+        if self.auto is not None:
+            out["auto"] = self.auto
+        if self.plan is not None:
+            out["plan"] = self.plan
         if self.polymer is not None:
             out["polymer"] = self.polymer
         if self.series is not None:
@@ -76,6 +86,13 @@ class Driver:
     """
 
     def __init__(self, scene: Scene, cache_dir=None):
+        self.auto = None
+        if scene.polymer.model == "auto":
+            requested = scene
+            scene, self.auto = choose(scene)
+            self.auto["requested"] = requested.to_dict()["polymer"]
+            for reason in self.auto["reasons"]:
+                logger.info("auto: %s", reason)
         self.scene = scene
         self.cache_dir = cache_dir
         self.case = CASES[scene.geometry.kind]
@@ -98,4 +115,4 @@ class Driver:
         return RunResult(scene=self.scene, observables=out.observables, mesh_info=out.mesh_info, timings=timings,
                          solver_info=out.solver_info, fields=out.fields, series=out.series, polymer=out.polymer,
                          structure=out.structure, problem=out.problem, body_mesh=bm, solver=out.solver,
-                         view=self.case.view(self.scene, bm))
+                         view=self.case.view(self.scene, bm), auto=self.auto)

@@ -15,7 +15,7 @@ import time
 from pathlib import Path
 
 from .driver import Driver, RunResult
-from .fem.resources import forced_memory
+from .fem.resources import check_memory, forced_memory
 from .io.checkpoint import read_checkpoint, restore_generator
 from .io.results import vertex_fields, write_json, write_structure, write_vtu
 from .io.writers import BreakdownWriter, CheckpointWriter
@@ -106,7 +106,8 @@ def read_resume(out: Path, scene: Scene) -> dict:
 
 
 def run(scene: Scene | str | Path, out: Path | str | None = None, cache_dir: Path | None = None,
-        resume: bool = False, overwrite: bool = True, force_memory: bool = False) -> RunResult:
+        resume: bool = False, overwrite: bool = True, force_memory: bool = False,
+        announce=None) -> RunResult:
     """Run a scene and, when ``out`` is given, write results.json, VTU and PNG there.
 
     Parameters
@@ -118,8 +119,11 @@ def run(scene: Scene | str | Path, out: Path | str | None = None, cache_dir: Pat
         ``time.t_end`` and ``[output]``); the result equals an uninterrupted run's.
     overwrite : overwrite an earlier run in ``out`` (the default from Python; the command line
         refuses unless ``--force`` is given).
-    force_memory : factorise even when the memory estimate exceeds the available memory
-        (:mod:`fem_flag.fem.resources`; otherwise :class:`~fem_flag.errors.ResourceError`).
+    force_memory : run even when the memory estimate exceeds the available memory (the plan's,
+        before meshing, and the solver's, before factorising; otherwise
+        :class:`~fem_flag.errors.ResourceError`).
+    announce : ``announce(text)`` receives the plan (:func:`fem_flag.plan.format_plan`) before any
+        work (the command line prints it); the plan is also logged and kept in results.json.
 
     Unsteady runs stop cleanly on SIGINT/SIGTERM after the step in progress: with ``out`` a final
     checkpoint and ``results.partial.json`` are written, and :class:`~fem_flag.errors.Interrupted`
@@ -143,18 +147,46 @@ def run(scene: Scene | str | Path, out: Path | str | None = None, cache_dir: Pat
     elif resume:
         raise OutputError("--resume needs --out DIR (the directory of the run to continue)")
     with forced_memory(force_memory):
-        result = Driver(scene, cache_dir=cache_dir).run(operations=ops, **({"restart": restart} if restart else {}))
+        driver = Driver(scene, cache_dir=cache_dir)
+        estimate = _plan_and_check(driver.scene, announce)
+        result = driver.run(operations=ops, **({"restart": restart} if restart else {}))
+    result.plan = estimate
     if out is not None:
         t0 = time.perf_counter()
         write_outputs(result, out)
         result.timings["output"] = time.perf_counter() - t0
     result.timings["total"] = time.perf_counter() - t_start
+    if result.plan is not None:
+        result.plan["measured"] = {"cells": result.mesh_info.get("cells"),
+                                   "unknowns": (result.mesh_info.get("velocity_dofs") or 0)
+                                   + (result.mesh_info.get("pressure_dofs") or 0),
+                                   "total_s": result.timings["total"]}
     if out is not None:
         write_json(result.to_dict(), out / "results.json")
         partial = out / "results.partial.json"
         if partial.exists():
             partial.unlink()
     return result
+
+
+def _plan_and_check(scene: Scene, announce) -> dict | None:
+    """Estimate the run (:mod:`fem_flag.plan`), tell the user, refuse a factorisation that cannot fit."""
+    from .plan import format_plan, plan
+
+    try:
+        p = plan(scene)
+    except Exception as err:  # an estimate must never stop a run it cannot estimate
+        logger.warning("no plan: %s", err)
+        return None
+    text = format_plan(p)
+    if announce is not None:
+        announce(text)
+    else:
+        for line in text.splitlines():
+            logger.info(line)
+    if scene.flow.solver in ("auto", "direct") and scene.geometry.kind != "sheet":
+        check_memory(p.factor_memory_bytes, p.unknowns, what="direct factorisation (estimated before meshing)")
+    return p.to_dict()
 
 
 def simulate_coupled(setup, params, progress: bool = True, checkpoint=None, restart=None,

@@ -208,7 +208,7 @@ class PolymerSpec(_Strict):
     gamma = η_p/η_s, b = H Q_m²/k_BT (FENE only).  The value rules (De > 0, b > 3, ...) are those
     of :class:`fem_flag.polymer.params.PolymerParams`, checked by :func:`_check`."""
 
-    model: Literal["none", "oldroyd-b", "hookean", "fene"] = "none"
+    model: Literal["none", "oldroyd-b", "hookean", "fene", "auto"] = "none"
     De: Float | None = None
     Gd: Float | None = None
     gamma: Float = 0.05
@@ -229,6 +229,16 @@ class PolymerSpec(_Strict):
     @model_validator(mode="after")
     def _check(self):
         set_keys = self.model_fields_set - {"model"}
+        if self.model == "auto":
+            # fem_flag.auto picks the model; the keys of every candidate are allowed, checked by its rules
+            if self.De is None:
+                raise ValueError("polymer.De is required for polymer.model = 'auto' (it decides between the models)")
+            _check_rules("polymer", {k: getattr(self, k) for k in (
+                "De", "Gd", "gamma", "b", "dumbbells", "seed", "region_radius", "iterations", "checkpoint_every")
+                if getattr(self, k) is not None})
+            if self.b is not None:
+                _check_rules("polymer", {"model": "fene", "b": self.b})
+            return self
         if self.model == "oldroyd-b":
             if self.De is None:
                 raise ValueError("polymer.De is required for polymer.model = 'oldroyd-b'")
@@ -278,6 +288,13 @@ class OutputSpec(_Strict):
     bin_size: Positive = 0.05
 
 
+class RunSpec(_Strict):
+    """How to run: ``accuracy`` picks measured settings for a target error (:mod:`fem_flag.presets`);
+    keys the scene sets itself override the preset's."""
+
+    accuracy: Literal["draft", "standard", "fine"] | None = None
+
+
 class Scene(_Strict):
     """A validated scene.  Build with :func:`load_scene` or :func:`scene_from_dict`."""
 
@@ -289,6 +306,39 @@ class Scene(_Strict):
     polymer: PolymerSpec = PolymerSpec()
     time: TimeSpec | None = None
     output: OutputSpec = OutputSpec()
+    run: RunSpec = RunSpec()
+
+    @model_validator(mode="before")
+    @classmethod
+    def _preset(cls, data):
+        """Fill the keys the scene does not set from its accuracy preset (:func:`fem_flag.presets.fill`)."""
+        level = (data.get("run") or {}).get("accuracy") if isinstance(data, dict) and isinstance(data.get("run"), dict) else None
+        if level is None or level not in ("draft", "standard", "fine"):
+            return data  # no preset, or a bad value the field's own validation names
+        if isinstance(data.get("polymer"), dict) and data["polymer"].get("model") == "auto":
+            return data  # filled for the model fem_flag.auto chooses
+        from .presets import fill
+
+        try:
+            return fill(data, level)[0]
+        except KeyError as err:
+            raise ValueError(err.args[0]) from None
+
+    def accuracy_record(self) -> dict | None:
+        """What the accuracy preset asked for, and which of it the scene kept (``filled``) or set
+        itself (``overridden``), for results.json."""
+        if self.run.accuracy is None:
+            return None
+        from .presets import fill
+
+        d = self.to_dict()
+        asked, rec = fill({"geometry": d["geometry"], "polymer": {"model": d["polymer"]["model"]}}, self.run.accuracy)
+        keys, rec["filled"], rec["overridden"] = rec["filled"], [], []
+        for dotted in keys:
+            section, key = dotted.split(".", 1)
+            same = (d.get(section) or {}).get(key) == asked[section][key]
+            (rec["filled"] if same else rec["overridden"]).append(dotted)
+        return rec
 
     @model_validator(mode="after")
     def _check(self):
@@ -297,6 +347,10 @@ class Scene(_Strict):
                 f"mesh.h_body = {self.mesh.h_body} must be smaller than the body thickness "
                 f"{self.geometry.thickness:.4g}"
             )
+        if self.polymer.model == "auto":
+            if self.time is None and self.polymer.gamma > 0:
+                raise ValueError("time: polymer.model = 'auto' with gamma > 0 needs [time] dt and t_end")
+            return self
         if self.polymer.model == "none" and self.time is not None:
             raise ValueError("time: a Newtonian scene has no time loop; [time] needs a polymer model")
         if self.geometry.kind == "sheet":

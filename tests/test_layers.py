@@ -16,8 +16,9 @@ PACKAGE = Path(__file__).resolve().parents[1] / "fem_flag"
 #: Layer of each top-level part of the package, bottom first (README, Architecture).
 LAYER = {
     "kernels": 0, "analytic": 0, "stats": 0, "numbers": 0, "provenance": 0, "errors": 0,
+    "presets": 0, "data": 0,
     "fem": 1, "mesh": 2, "polymer": 3, "scene": 4, "scenes": 4, "operations": 5,
-    "cases": 6, "models": 7, "driver": 8, "io": 9, "viz": 9,
+    "cases": 6, "models": 7, "auto": 7, "driver": 8, "plan": 8, "io": 9, "viz": 9,
     "runner": 10, "studies": 10, "cli": 10, "sweep": 10, "__init__": 11,
 }
 

@@ -158,7 +158,8 @@ def test_unwritable_output_is_one_line(tmp_path):
 
 def test_memory_guard_refuses_from_the_command_line_and_force_overrides(tmp_path, monkeypatch, capsys):
     # available memory pretended to be 1 MB: the coarse helix's estimated factor (~130 MB) is
-    # refused before factorising with one line; --force runs it anyway
+    # refused with one error line after the plan's lines, before meshing (no mesh in the cache);
+    # --force runs it anyway
     import fem_flag.fem.resources as R
     from fem_flag.cli import main
 
@@ -168,7 +169,11 @@ def test_memory_guard_refuses_from_the_command_line_and_force_overrides(tmp_path
     scene.write_text(SCENE.split("[polymer]")[0] + "[output]\npng = false\n")
     assert main(["run", str(scene), "--out", str(tmp_path / "a")]) == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and "GB" in err[0] and "--force" in err[0], err
+    errors = [line for line in err if line.startswith("fem-flag: error")]
+    assert len(errors) == 1 and errors[0] == err[-1], err
+    assert "GB" in err[-1] and "--force" in err[-1] and "before meshing" in err[-1], err
+    assert all(line.startswith("plan: ") for line in err[:-1]), err
+    assert not list((tmp_path / "meshes").glob("*.msh")), "refused after meshing"
     assert main(["run", str(scene), "--out", str(tmp_path / "b"), "--force"]) == 0
 
 

@@ -1,0 +1,169 @@
+"""The speed–accuracy machinery: the trade-off study's table, accuracy presets, model = "auto" and
+the plan before a run."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from fem_flag.auto import choose
+from fem_flag.cli import main
+from fem_flag.plan import format_plan, plan, size_integral
+from fem_flag.presets import TARGETS, presets
+from fem_flag.scene import SceneError, load_scene, scene_from_dict
+from fem_flag.studies.tradeoff import configurations, family, pareto, tabulate
+
+ROOT = Path(__file__).resolve().parents[1]
+COARSE = ROOT / "studies" / "scenes" / "helix-coarse.toml"
+ROWS = ROOT / "studies" / "results" / "tradeoff" / "helix-coarse" / "rows"
+
+
+# ---------------------------------------------------------------- trade-off table
+
+def test_pareto_front_is_the_non_dominated_points():
+    pts = [(1.0, 0.1), (2.0, 0.05), (3.0, 0.2), (4.0, 0.01), (0.5, None), (5.0, 0.02)]
+    assert pareto(pts) == [0, 1, 3]
+
+
+@pytest.mark.parametrize("over, fam, knobs", [
+    ({}, "newtonian-helix", {"h_body", "h_far", "growth", "penalty", "solver"}),
+    ({"polymer": {"model": "oldroyd-b", "De": 1.0}, "time": {"dt": 0.05, "t_end": 1.0}}, "oldroyd-b",
+     {"h_body", "dt (stress)", "dt (log)"}),
+    ({"polymer": {"model": "hookean", "De": 1.0, "Gd": 0.55}, "time": {"dt": 0.02, "t_end": 1.0}}, "dumbbells",
+     {"h_body", "dumbbells", "dt", "t_end", "self_exclusion", "control_variate"}),
+])
+def test_every_family_varies_its_knobs_and_every_configuration_is_a_valid_scene(over, fam, knobs):
+    base = load_scene(COARSE)
+    scene = base.with_updates(**over) if over else base
+    assert family(scene) == fam
+    cfgs = configurations(scene)
+    assert {c.knob for c in cfgs} == knobs
+    for c in cfgs:
+        c.scene(scene)  # raises on an invalid configuration
+
+
+def test_committed_coarse_helix_table_converges_and_its_front_is_non_dominated():
+    # measured rows (studies/results/tradeoff/helix-coarse): the torque error must fall along the
+    # h_body ladder and the Richardson order be that of P2/P1 with straight-sided body faces (≈ 2)
+    rows = [json.loads(f.read_text()) for f in sorted(ROWS.glob("*.json"))]
+    table = tabulate(load_scene(COARSE), rows)
+    ref = table["reference"]["torque"]
+    assert 1.5 < ref["order"] < 3.5, ref
+    ladder = sorted((r for r in table["rows"] if r["knob"] == "h_body"), key=lambda r: -r["settings"]["mesh.h_body"])
+    errs = [r["errors"]["torque"] for r in ladder]
+    assert all(a > b for a, b in zip(errs, errs[1:])), errs
+    front = [r for r in table["rows"] if "torque" in r.get("pareto", [])]
+    for f in front:
+        assert not any(r["wall_s"] < f["wall_s"] and r["errors"]["torque"] < f["errors"]["torque"]
+                       for r in table["rows"] if "errors" in r)
+
+
+# ---------------------------------------------------------------- presets
+
+def test_preset_fills_unset_keys_relative_to_the_body_and_explicit_keys_win():
+    entry = presets()["newtonian-helix"]["draft"]
+    ratio = entry["settings"]["mesh.h_body_over_thickness"]
+    d = {"geometry": {"kind": "helix", "filament_radius": 0.15}, "mesh": {"h_far": 2.0}, "run": {"accuracy": "draft"}}
+    s = scene_from_dict(d)
+    assert s.mesh.h_body == pytest.approx(ratio * 0.3, rel=1e-3)
+    assert s.mesh.h_far == 2.0  # the scene's own key
+    rec = s.accuracy_record()
+    assert "mesh.h_body" in rec["filled"] and "mesh.h_far" in rec["overridden"]
+    assert rec["expected_error"][entry["headline"]] <= TARGETS["draft"]
+
+
+def test_preset_of_a_family_without_measurements_is_one_line():
+    assert "newtonian-sheet" not in presets()  # the sheet's trade was not measured
+    with pytest.raises(SceneError, match="no measured preset for newtonian-sheet scenes"):
+        scene_from_dict({"geometry": {"kind": "sheet"}, "mesh": {"h_body": 0.04, "h_far": 0.4},
+                         "run": {"accuracy": "fine"}})
+
+
+def test_command_line_accuracy_overrides_the_file_and_set_overrides_both(tmp_path, capsys):
+    entry = presets()["newtonian-helix"]["draft"]
+    assert main(["plan", str(COARSE), "--accuracy", "draft", "--set", "mesh.growth=0.7"]) == 0
+    # the plan of the file with the preset's h_body: compare with the plan of that scene written out
+    d = load_scene(COARSE).model_dump(mode="json", exclude_unset=True)
+    h = float(f"{entry['settings']['mesh.h_body_over_thickness'] * 0.4:.4g}")
+    d["mesh"].update(h_body=h, growth=0.7, h_far=entry["settings"]["mesh.h_far"])
+    expected = format_plan(plan(scene_from_dict(d))).splitlines()[0]
+    assert expected in capsys.readouterr().out
+
+
+# ---------------------------------------------------------------- auto
+
+def _auto(**polymer):
+    s = load_scene(COARSE)
+    return s.with_updates(polymer={"model": "auto", **polymer}, time={"dt": 0.02, "t_end": 2.0})
+
+
+def test_auto_gamma_zero_is_newtonian_and_builds_no_polymer(tmp_path):
+    scene, why = choose(_auto(De=1.0, gamma=0.0))
+    assert why["model"] == "none" and scene.polymer.model == "none" and scene.time is None
+    from fem_flag.runner import run
+
+    res = run(scene.with_updates(output={"png": False, "vtu": False}), out=tmp_path)
+    assert res.series is None and res.polymer is None
+    assert json.loads((tmp_path / "results.json").read_text())["scene"]["polymer"]["model"] == "none"
+
+
+def test_auto_small_gd_is_oldroyd_b_and_log_form_above_the_stress_limit():
+    low, why = choose(_auto(De=0.4, Gd=0.0055, gamma=0.05))
+    assert low.polymer.model == "oldroyd-b" and not low.polymer.log_conformation, why
+    high, _ = choose(_auto(De=0.9, Gd=0.0055, gamma=0.05))
+    assert high.polymer.model == "oldroyd-b" and high.polymer.log_conformation
+
+
+def test_auto_fine_target_or_large_gd_needs_dumbbells_sized_by_the_variance():
+    s = _auto(De=1.0, Gd=0.0055, gamma=0.05).with_updates(run={"accuracy": "fine"})
+    scene, why = choose(s)
+    assert scene.polymer.model == "hookean", why  # the continuum agrees to 0.3 % only
+    big, why = choose(_auto(De=1.0, Gd=0.55, gamma=0.05))
+    assert big.polymer.model == "hookean" and big.polymer.dumbbells >= 1000
+    # a tighter target needs more dumbbells: N ∝ 1/target²
+    s2 = _auto(De=1.0, Gd=0.55, gamma=0.05).with_updates(run={"accuracy": "draft"})
+    small, _ = choose(s2)
+    if small.polymer.dumbbells > 1000:
+        assert big.polymer.dumbbells / small.polymer.dumbbells == pytest.approx((0.02 / 0.005) ** 2, rel=0.01)
+
+
+def test_auto_keeps_fene_only_where_its_extensibility_matters():
+    hook, why = choose(_auto(De=1.0, Gd=0.55, gamma=0.05, b=1e4))
+    assert hook.polymer.model == "hookean" and hook.polymer.b is None, why
+    fene, why = choose(_auto(De=5.0, Gd=0.55, gamma=1.0, b=5.0))
+    assert fene.polymer.model == "fene" and fene.polymer.b == 5.0, why
+
+
+# ---------------------------------------------------------------- plan
+
+@pytest.mark.parametrize("source", [COARSE, "spheroid-rotation"])
+def test_plan_cells_within_the_fit_scatter_of_the_mesh(source, tmp_path):
+    # the cell-count fit's scatter over the cached meshes is ~10 % (benchmarks/plan_fit.py);
+    # 30 % allows for gmsh's run-to-run variation and a mesh outside the fitted set
+    from fem_flag.cases import CASES
+
+    scene = load_scene(source)
+    p = plan(scene)
+    bm = CASES[scene.geometry.kind].build_mesh(scene)
+    assert p.cells == pytest.approx(bm.stats["cells"], rel=0.3)
+
+
+def test_size_integral_is_deterministic_and_grows_as_the_mesh_refines():
+    s = load_scene(COARSE)
+    assert size_integral(s) == size_integral(s)
+    finer = s.with_updates(mesh={"h_body": 0.07})
+    ratio = size_integral(finer) / size_integral(s)
+    # near the body the cells go as 1/(growth h_body²): (0.1/0.07)² ≈ 2.04, less the far field
+    assert 1.5 < ratio < 2.2, ratio
+
+
+def test_plan_command_prints_the_estimates(capsys):
+    assert main(["plan", str(COARSE)]) == 0
+    out = capsys.readouterr().out
+    for word in ("cells", "unknowns", "GB", "total"):
+        assert word in out
+    assert main(["plan", str(COARSE), "--set", "polymer.model=hookean", "--set", "polymer.De=1",
+                 "--set", "polymer.Gd=0.5", "--set", "time.dt=0.02", "--set", "time.t_end=1"]) == 0
+    assert "50 steps" in capsys.readouterr().out
