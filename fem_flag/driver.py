@@ -51,6 +51,7 @@ class RunResult:
     view: dict = field(repr=False, default_factory=dict)  # how the case frames its pictures
     auto: dict | None = None  # polymer.model = "auto": the model chosen and why (fem_flag.auto)
     plan: dict | None = None  # the cost estimated before the run (fem_flag.plan), beside what it cost
+    built: dict | None = None  # what the run built and wrote (fem_flag.runner.built)
 
     def to_dict(self) -> dict:
         """results.json: scene, observables, mesh, solver, timings, provenance (+ polymer, series)."""
@@ -69,6 +70,8 @@ class RunResult:
             out["auto"] = self.auto
         if self.plan is not None:
             out["plan"] = self.plan
+        if self.built is not None:
+            out["built"] = self.built
         if self.polymer is not None:
             out["polymer"] = self.polymer
         if self.series is not None:

@@ -151,11 +151,13 @@ def run(scene: Scene | str | Path, out: Path | str | None = None, cache_dir: Pat
         estimate = _plan_and_check(driver.scene, announce)
         result = driver.run(operations=ops, **({"restart": restart} if restart else {}))
     result.plan = estimate
+    files = {}
     if out is not None:
         t0 = time.perf_counter()
-        write_outputs(result, out)
+        files = write_outputs(result, out)
         result.timings["output"] = time.perf_counter() - t0
     result.timings["total"] = time.perf_counter() - t_start
+    result.built = built(result, files)
     if result.plan is not None:
         result.plan["measured"] = {"cells": result.mesh_info.get("cells"),
                                    "unknowns": (result.mesh_info.get("velocity_dofs") or 0)
@@ -167,6 +169,27 @@ def run(scene: Scene | str | Path, out: Path | str | None = None, cache_dir: Pat
         if partial.exists():
             partial.unlink()
     return result
+
+
+#: What each timed phase of a run built (``results.json["built"]``).
+PHASES = {"mesh": "mesh (generated or read from the cache)", "assemble": "Stokes operator",
+          "factor": "factorisation", "solve": "Newtonian solve(s)", "newtonian_solve": "Newtonian reference solve",
+          "newtonian": "Newtonian reference", "locator": "point locator", "oldroyd_setup": "Oldroyd-B operators",
+          "time_loop": "time loop"}
+
+
+def built(result: RunResult, files: dict) -> dict:
+    """What the run built, read from what it timed and wrote (not from what the scene asked)."""
+    phases = [PHASES.get(k, k) for k in result.timings if k not in ("total", "output")]
+    out = {"phases": phases, "files": sorted(str(Path(f).name) for f in files.values())}
+    pol = result.polymer or {}
+    params = pol.get("params") or {}
+    if params:
+        out["dumbbells"] = params.get("dumbbells")
+        out["twin_ensemble"] = bool(params.get("control_variate"))
+        out["self_exclusion"] = bool(params.get("self_exclusion"))
+    out["structure_maps"] = result.structure is not None
+    return out
 
 
 def _plan_and_check(scene: Scene, announce) -> dict | None:

@@ -9,7 +9,8 @@ configuration costs seconds to minutes on two cores.  Each scene's study lives i
 
 Checks (physics, not the numbers of one run): the torque converges under h_body refinement with
 an observed order between 1.5 and 3.5 (P2/P1 with a penalty body whose surface is straight-sided:
-second order expected); the torque error falls monotonically along the h_body ladder; halving the
+second order expected), its changes shrinking along the ladder; refining the mesh away from the
+body (growth → 0) lowers the torque (a coarse graded mesh over-estimates the dissipation); halving the
 dumbbells raises the standard error of N/N0 by √2 (within the error of an error estimate from
 n_eff ≥ 30 samples, ±40 %); and every configuration either finished or failed with a reason.
 """
@@ -91,8 +92,11 @@ def check(tables: dict) -> None:
             assert order is not None and 1.5 < order < 3.5, (name, order)
             ladder = sorted((r for r in t["rows"] if r["knob"] == "h_body" and "failed" not in r),
                             key=lambda r: -r["settings"]["mesh.h_body"])
-            errs = [r["errors"][head] for r in ladder]
-            assert all(a > b for a, b in zip(errs, errs[1:])), (name, errs)
+            values = [r["observables"][head] for r in ladder]
+            changes = [abs(b - a) for a, b in zip(values, values[1:])]
+            assert all(a > b for a, b in zip(changes, changes[1:])), (name, values)
+            # the graded mesh away from the body over-estimates the dissipation: finer growth lowers it
+            assert t["reference"][head]["corrections"]["growth"]["correction"] < 0, name
         if t["family"] == "dumbbells":
             rows = {r["label"]: r for r in t["rows"] if "failed" not in r}
             n = load_scene(ROOT.parent / "studies/scenes/helix-coarse-hookean.toml").polymer.dumbbells

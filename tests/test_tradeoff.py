@@ -45,15 +45,20 @@ def test_every_family_varies_its_knobs_and_every_configuration_is_a_valid_scene(
 
 
 def test_committed_coarse_helix_table_converges_and_its_front_is_non_dominated():
-    # measured rows (studies/results/tradeoff/helix-coarse): the torque error must fall along the
-    # h_body ladder and the Richardson order be that of P2/P1 with straight-sided body faces (≈ 2)
+    # measured rows (studies/results/tradeoff/helix-coarse): along the h_body ladder the torque's
+    # changes must shrink with the order of P2/P1 with straight-sided body faces (≈ 2); the error
+    # against the reference need not fall monotonically, because the reference also refines the
+    # mesh away from the body (growth → 0), whose error has the opposite sign
     rows = [json.loads(f.read_text()) for f in sorted(ROWS.glob("*.json"))]
     table = tabulate(load_scene(COARSE), rows)
     ref = table["reference"]["torque"]
     assert 1.5 < ref["order"] < 3.5, ref
     ladder = sorted((r for r in table["rows"] if r["knob"] == "h_body"), key=lambda r: -r["settings"]["mesh.h_body"])
-    errs = [r["errors"]["torque"] for r in ladder]
-    assert all(a > b for a, b in zip(errs, errs[1:])), errs
+    values = [r["observables"]["torque"] for r in ladder]
+    changes = [abs(b - a) for a, b in zip(values, values[1:])]
+    assert all(a > b for a, b in zip(changes, changes[1:])), values
+    # a finer mid-field lowers the torque (the coarse graded mesh over-estimates the dissipation)
+    assert table["reference"]["torque"]["corrections"]["growth"]["correction"] < 0
     front = [r for r in table["rows"] if "torque" in r.get("pareto", [])]
     for f in front:
         assert not any(r["wall_s"] < f["wall_s"] and r["errors"]["torque"] < f["errors"]["torque"]
@@ -106,7 +111,12 @@ def test_auto_gamma_zero_is_newtonian_and_builds_no_polymer(tmp_path):
 
     res = run(scene.with_updates(output={"png": False, "vtu": False}), out=tmp_path)
     assert res.series is None and res.polymer is None
-    assert json.loads((tmp_path / "results.json").read_text())["scene"]["polymer"]["model"] == "none"
+    saved = json.loads((tmp_path / "results.json").read_text())
+    assert saved["scene"]["polymer"]["model"] == "none"
+    # built only what a Newtonian scene needs: no time loop, no particles, no files it was not asked for
+    assert saved["built"]["phases"] == ["mesh (generated or read from the cache)", "Stokes operator", "factorisation",
+                                        "Newtonian solve(s)"], saved["built"]
+    assert saved["built"]["files"] == ["results.json"] and not saved["built"]["structure_maps"]
 
 
 def test_auto_small_gd_is_oldroyd_b_and_log_form_above_the_stress_limit():
@@ -130,9 +140,9 @@ def test_auto_fine_target_or_large_gd_needs_dumbbells_sized_by_the_variance():
 
 
 def test_auto_keeps_fene_only_where_its_extensibility_matters():
-    hook, why = choose(_auto(De=1.0, Gd=0.55, gamma=0.05, b=1e4))
+    hook, why = choose(_auto(De=1.0, Gd=0.55, gamma=0.05, b=1e4, dumbbells=2000))
     assert hook.polymer.model == "hookean" and hook.polymer.b is None, why
-    fene, why = choose(_auto(De=5.0, Gd=0.55, gamma=1.0, b=5.0))
+    fene, why = choose(_auto(De=5.0, Gd=0.55, gamma=1.0, b=5.0, dumbbells=2000))
     assert fene.polymer.model == "fene" and fene.polymer.b == 5.0, why
 
 

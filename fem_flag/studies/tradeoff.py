@@ -21,11 +21,14 @@ The scene's own dt is the finest a study runs: give the scene the dt you would t
 References (stated in ``tradeoff.json["reference"]``):
 
 - deterministic families: Richardson extrapolation of the three finest ``h_body`` levels with
-  their observed order (``fem_flag.studies.convergence``), plus the change the finest ``h_far``
-  row makes at the scene's h_body (the body-only ladder leaves the far-field error in); where the
-  order is undefined (the changes are not monotone) the finest level, with the largest change
-  among the three finest as its uncertainty.  The reference's own uncertainty is
-  ``|Richardson − finest|`` plus the size of the far-field change.  For Oldroyd-B the ladder runs at the scene's own dt and form, so the
+  their observed order (``fem_flag.studies.convergence``), plus the corrections of the mesh away
+  from the body, each measured at the scene's h_body: ``growth`` → 0 by Richardson over growth
+  2×, 1×, ½× (the mesh at distance d has h ≈ growth·d, which no h_body refinement improves:
+  measured on the default helix, growth 1 → 0.5 → 0.25 moves the torque by −3.3 % then −0.37 %),
+  and the change of a finer ``h_far``.  Where an order is undefined (the changes are not
+  monotone) the finest value, with the largest change as its uncertainty.  The reference's
+  uncertainty is the sum of the parts' uncertainties (|Richardson − finest| each, the h_far
+  change itself).  For Oldroyd-B the ladder runs at the scene's own dt and form, so the
   error of a dt or form row is its distance from that best estimate (its mesh error included).
 - dumbbells: no configuration is exact.  The error of a configuration is its standard error
   (statistical) combined with its bias where the setting has one: the difference from the
@@ -201,40 +204,65 @@ def tradeoff_study(scene: Scene, out: Path, budget: float | None = None, cache_d
     return table
 
 
+def _richardson3(v, ratio: float) -> tuple[float, float, float | None]:
+    """(estimate, uncertainty, observed order) from three values coarse to fine, ratio ``ratio``;
+    without an observed order (not monotone) the finest value and the largest change."""
+    p = observed_order(np.asarray(v, float), ratio)[-1]
+    if np.isfinite(p) and p > 0.5:
+        est = v[-1] + (v[-1] - v[-2]) / (ratio**p - 1)
+        return float(est), float(abs(est - v[-1])), float(p)
+    return float(v[-1]), float(np.max(np.abs(np.diff(v)))), None
+
+
+def _knob_correction(rows: list[dict], knob: str, key: str, base: dict, name: str, value: float) -> tuple:
+    """The change the scene's ``key`` still leaves: Richardson over (2×, 1×, ½×) where all three ran
+    (``growth``), else the change of the finer setting alone; (correction, uncertainty, note)."""
+    runs = {r["settings"][key]: r["observables"][name] for r in rows
+            if r["knob"] == knob and r["observables"].get(name) is not None}
+    runs[value] = base["observables"][name]
+    finer = sorted(k for k in runs if k < value)
+    coarser = sorted(k for k in runs if k > value)
+    if not finer:
+        return 0.0, 0.0, ""
+    if coarser and math.isclose(coarser[0] / value, value / finer[-1]):
+        vals = [runs[coarser[0]], runs[value], runs[finer[-1]]]
+        est, unc, p = _richardson3(vals, coarser[0] / value)
+        if p is not None:
+            return est - runs[value], unc, f"{key} → 0 by Richardson (order {p:.2f})"
+    corr = runs[finer[-1]] - runs[value]
+    return corr, abs(corr), f"the change of {key} = {finer[-1]:g}"
+
+
 def _reference_deterministic(rows: list[dict], names, mesh) -> dict:
-    """Richardson of the three finest h_body rows per observable, with its uncertainty."""
+    """The best estimate of each observable and its uncertainty (module docstring).
+
+    The body refinement (Richardson over the three finest h_body levels, ratio √2) and the
+    refinement away from the body (``growth``: the mesh at distance d from the body has
+    h ≈ growth·d, which no h_body refinement improves; ``h_far``) are taken as additive
+    corrections, each estimated at the scene's own h_body, and their uncertainties added."""
     ladder = sorted((r for r in rows if r["knob"] == "h_body" and "failed" not in r),
                     key=lambda r: -r["settings"]["mesh.h_body"])
     if len(ladder) < 3:
         raise ValueError(f"the reference needs three h_body levels; {len(ladder)} finished (raise --budget)")
+    base = next((r for r in ladder if math.isclose(r["settings"]["mesh.h_body"], mesh.h_body)), None)
     ref = {}
-    far = [r for r in rows if r["knob"] == "h_far" and "failed" not in r]
     for name in names:
-        v = np.array([r["observables"][name] for r in ladder[-3:]])
-        p = observed_order(v, math.sqrt(2))[-1]
-        finest = v[-1]
-        if np.isfinite(p) and p > 0.5:
-            value = finest + (v[-1] - v[-2]) / (math.sqrt(2) ** p - 1)
-            method = f"Richardson, observed order {p:.2f} (h_body {ladder[-3]['settings']['mesh.h_body']:g}…" \
-                     f"{ladder[-1]['settings']['mesh.h_body']:g}, ratio √2)"
-        else:
-            value = finest
-            method = "finest h_body level (the changes are not monotone: no observed order)"
-        unc = abs(value - finest) if np.isfinite(p) and p > 0.5 else float(np.max(np.abs(np.diff(v))))
-        # the far field: the change a finer h_far makes at one h_body is added to the estimate
-        # (body-only refinement leaves it), and counted again in the uncertainty (h_far/2 is not
-        # converged either)
-        base = next((r for r in rows if r["knob"] == "h_body" and "failed" not in r
-                     and math.isclose(r["settings"]["mesh.h_body"], mesh.h_body)), None)
-        finer = [r for r in far if r["observables"].get(name) is not None]
-        far_part = 0.0
-        if finer and base is not None:
-            fr = min(finer, key=lambda r: r["settings"]["mesh.h_far"])
-            if fr["settings"]["mesh.h_far"] < mesh.h_far:
-                far_part = fr["observables"][name] - base["observables"][name]
-        ref[name] = {"value": float(value + far_part), "uncertainty": float(unc + abs(far_part)),
-                     "method": method + (", plus the change of a finer h_far" if far_part else ""),
-                     "order": float(p) if np.isfinite(p) else None, "far_field_correction": float(far_part)}
+        v = [r["observables"][name] for r in ladder[-3:]]
+        value, unc, p = _richardson3(v, math.sqrt(2))
+        method = (f"Richardson in h_body (order {p:.2f}, h_body {ladder[-3]['settings']['mesh.h_body']:g}…"
+                  f"{ladder[-1]['settings']['mesh.h_body']:g})" if p is not None
+                  else "finest h_body level (the changes are not monotone: no observed order)")
+        parts = {}
+        if base is not None:
+            for knob, key, current in (("growth", "mesh.growth", mesh.growth), ("h_far", "mesh.h_far", mesh.h_far)):
+                corr, u, note = _knob_correction([r for r in rows if "failed" not in r], knob, key, base, name,
+                                                 current)
+                if note:
+                    parts[knob] = {"correction": corr, "uncertainty": u, "method": note}
+                    value, unc = value + corr, unc + u
+        ref[name] = {"value": float(value), "uncertainty": float(unc),
+                     "method": method + "".join(f"; plus {k}: {d['method']}" for k, d in parts.items()),
+                     "order": p, "corrections": parts}
     return ref
 
 
