@@ -108,8 +108,6 @@ def cmd_run(args) -> int:
     args.out_dir = out
     res = run(scene, out=out, resume=args.resume, overwrite=args.force, force_memory=args.force,
               announce=lambda text: print(text, file=sys.stderr, flush=True))
-    if res.auto is not None:
-        print("auto: chose " + res.auto["model"] + ": " + "; ".join(res.auto["reasons"]), file=sys.stderr)
     print(json.dumps({"observables": res.observables, "mesh": res.mesh_info, "timings": res.timings}, indent=2))
     print(f"results written to {out}/results.json", file=sys.stderr)
     return 0
@@ -119,10 +117,11 @@ def cmd_plan(args) -> int:
     from .driver import Driver
     from .plan import format_plan, plan
 
-    driver = Driver(_scene(args))  # resolves polymer.model = "auto"
-    if driver.auto is not None:
-        print("auto: chose " + driver.auto["model"] + ": " + "; ".join(driver.auto["reasons"]))
-    p = plan(driver.scene)
+    driver = Driver(_scene(args))  # resolves polymer.model = "auto" (its reasons are logged)
+    try:
+        p = plan(driver.scene)
+    except ValueError as err:
+        raise SceneError(str(err)) from None
     print(format_plan(p))
     if not p.fits_memory:
         print("plan: the factorisation does not fit in the available memory: `fem-flag run` refuses it "

@@ -94,6 +94,7 @@ class Driver:
             requested = scene
             scene, self.auto = choose(scene)
             self.auto["requested"] = requested.to_dict()["polymer"]
+            logger.info("auto: chose %s", self.auto["model"])
             for reason in self.auto["reasons"]:
                 logger.info("auto: %s", reason)
         self.scene = scene

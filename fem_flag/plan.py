@@ -36,6 +36,7 @@ from importlib import resources
 import numpy as np
 
 from .fem import resources as _resources
+from .presets import expected_error
 from .scene import Scene
 
 logger = logging.getLogger(__name__)
@@ -166,6 +167,8 @@ def plan(scene: Scene) -> Plan:
     """The cost estimate of ``scene`` (no meshing; a fraction of a second)."""
     f = fits()
     kind = scene.geometry.kind
+    if kind not in f["kinds"]:
+        raise ValueError(f"no plan for {kind} scenes: no cell-count fit (fitted: {', '.join(sorted(f['kinds']))})")
     k = f["kinds"][kind]
     cells = int(round(k["c"] * size_integral(scene) ** k["q"]))
     nv, npr = int(round(k["velocity_dofs_per_cell"] * cells)), int(round(k["pressure_dofs_per_cell"] * cells))
@@ -188,9 +191,11 @@ def plan(scene: Scene) -> Plan:
         step_s = 0.0
     assemble_s = f["assembly_time"]["c"] * n ** f["assembly_time"]["p"]
     total = assemble_s + factor_s + solve_s + steps * step_s + f["overhead_s"]
+    rec = scene.accuracy_record()
+    expected = (rec["expected_error"] if rec else expected_error(scene.to_dict()))
     return Plan(cells=cells, velocity_dofs=nv, pressure_dofs=npr, unknowns=n, factor_memory_bytes=mem,
                 available_memory_bytes=_resources.available_memory(), factor_s=factor_s, steps=steps, step_s=step_s,
-                total_s=total, notes=notes)
+                total_s=total, expected_error=expected, notes=notes)
 
 
 def _t(s: float) -> str:
@@ -210,7 +215,12 @@ def format_plan(p: Plan) -> str:
     times = max(f[k]["scatter_percent"] for k in ("factor_time", "solve_time", "assembly_time"))
     lines.append(f"plan: total ~{_t(p.total_s)} (fits' largest scatter: cells {cells:.0f} %, times {times:.0f} %; "
                  "times scale with the machine's load)")
-    for name, e in p.expected_error.items():
-        lines.append(f"plan: expected error of {name}: {e}")
+    errs = {k: v for k, v in p.expected_error.items() if isinstance(v, float)}
+    if errs:
+        src = p.expected_error.get("measured_on")
+        lines.append("plan: expected error " + ", ".join(f"{k} ≤ {v:.2%}" for k, v in errs.items())
+                     + (f" (measured on {src}: studies/results/tradeoff)" if src else ""))
+    elif p.expected_error.get("note"):
+        lines.append(f"plan: expected error not known: {p.expected_error['note']}")
     lines += [f"plan: {n}" for n in p.notes]
     return "\n".join(lines)

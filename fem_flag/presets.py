@@ -28,7 +28,7 @@ import json
 from functools import lru_cache
 from importlib import resources
 
-__all__ = ["LEVELS", "TARGETS", "family_of", "presets", "fill", "variance"]
+__all__ = ["LEVELS", "TARGETS", "expected_error", "family_of", "fill", "presets", "variance"]
 
 LEVELS = ("draft", "standard", "fine")
 #: Relative error targets in the headline observable.
@@ -43,6 +43,36 @@ def _data() -> dict:
 def presets() -> dict:
     """The measured presets (``fem_flag/data/presets.json``): family -> level -> entry."""
     return _data()["families"]
+
+
+def expected_error(scene_dict: dict) -> dict:
+    """The headline errors a Newtonian scene can expect, interpolated (log-log) in h_body/thickness
+    along the measured ladder of its family; ``{}`` outside the measured range or with other
+    far-field settings than were measured."""
+    fam = family_of(scene_dict)
+    lad = _data().get("ladders", {}).get(fam)
+    if not lad:
+        return {}
+    import math
+
+    mesh, flow = scene_dict.get("mesh", {}), scene_dict.get("flow", {})
+    here = {"mesh.h_far": mesh.get("h_far"), "mesh.growth": mesh.get("growth"), "flow.penalty": flow.get("penalty")}
+    if any(here[k] != v for k, v in lad["at"].items()):
+        return {"note": f"measured at {', '.join(f'{k} = {v:g}' for k, v in lad['at'].items())} only"}
+    x = mesh["h_body"] / thickness_of(scene_dict["geometry"])
+    xs = lad["h_body_over_thickness"]
+    if not min(xs) <= x <= max(xs):
+        return {"note": f"h_body/thickness = {x:.3g} outside the measured {min(xs):.3g}…{max(xs):.3g}"}
+    out = {}
+    for name, ys in lad["bound"].items():
+        pts = sorted(zip(xs, ys))
+        for (x0, y0), (x1, y1) in zip(pts, pts[1:]):
+            if x0 <= x <= x1:
+                w = 0.0 if x1 == x0 else (math.log(x) - math.log(x0)) / (math.log(x1) - math.log(x0))
+                out[name] = math.exp((1 - w) * math.log(y0) + w * math.log(y1))
+                break
+    out["measured_on"] = lad["measured_on"]
+    return out
 
 
 def variance() -> dict:

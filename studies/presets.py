@@ -34,12 +34,12 @@ ROOT = Path(__file__).resolve().parent
 tables = ROOT / "results" / "tradeoff"  # the trade-off studies' folders
 out_file = ROOT.parent / "fem_flag" / "data" / "presets.json"
 results_file = ROOT / "results" / "presets.json"
-verify_scenes = {  # family -> a scene of that family not used to build its presets, and its reference
-    "newtonian-helix": ("studies/scenes/helix-coarse.toml", "helix-coarse"),  # reference: its trade-off table
-    "newtonian-spheroid-rotation": ({"name": "spheroid-fat", "geometry": {"kind": "spheroid", "semi_axes": [1.0, 0.5],
-                                                                        "box": [4.0, 10.0, 10.0]},
-                                     "mesh": {"h_body": 0.1, "h_far": 1.5}}, (0.08, 0.05657, 0.04)),  # a ladder
+verify_scenes = {  # family -> a scene of that family not used to build its presets; its trade-off table is the reference
+    "newtonian-helix": ("studies/scenes/helix-coarse.toml", "helix-coarse"),
+    "newtonian-spheroid-rotation": ("studies/scenes/spheroid-fat.toml", "spheroid-fat"),
 }
+
+
 def verify_names() -> set:
     return {"helix-coarse", "spheroid-fat"}
 
@@ -102,6 +102,19 @@ def choose(table: dict) -> dict:
                       "error_against_reference": dict(r["errors"]), "wall_s": r["wall_s"],
                       "measured_on": table["scene"]["name"], "headline": head}
     return out
+
+
+def ladder(table: dict) -> dict:
+    """The h_body rows of a deterministic family's table as error bounds against h_body/thickness,
+    for the plan's expected error (fem_flag.plan)."""
+    rows = sorted((r for r in table["rows"] if r["knob"] == "h_body" and "failed" not in r),
+                  key=lambda r: -r["settings"]["mesh.h_body"])
+    thick = thickness_of(table["scene"]["geometry"])
+    m, f = table["scene"]["mesh"], table["scene"]["flow"]
+    return {"h_body_over_thickness": [round(r["settings"]["mesh.h_body"] / thick, 4) for r in rows],
+            "bound": {n: [bound(r, table, n) for r in rows] for n in table["headline"]},
+            "at": {"mesh.h_far": m["h_far"], "mesh.growth": m["growth"], "flow.penalty": f["penalty"]},
+            "measured_on": table["scene"]["name"]}
 
 
 def dumbbell_variance(table: dict) -> dict:
@@ -167,7 +180,7 @@ def verify(family: str, level: str, entry: dict, source, ref: dict) -> dict:
 
 
 def main(skip_verify: bool = False) -> dict:
-    families = {}
+    families, ladders = {}, {}
     var = None
     for f in sorted(tables.glob("*/tradeoff.json")):
         t = json.loads(f.read_text())
@@ -176,13 +189,15 @@ def main(skip_verify: bool = False) -> dict:
         chosen = choose(t)
         if t["scene"]["name"] in verify_names():
             continue  # a verification scene is not used to build the presets
+        if t["family"].startswith("newtonian") and t["family"] not in ladders:
+            ladders[t["family"]] = ladder(t)
         old = families.get(t["family"], {})
         # of two tables of one family, the one that certifies more levels, then the cheaper draft
         if chosen and (len(chosen) > len(old) or (len(chosen) == len(old)
                                                    and min(e["wall_s"] for e in chosen.values())
                                                    < min(e["wall_s"] for e in old.values()))):
             families[t["family"]] = chosen
-    data = {"families": families, "dumbbell_variance": var,
+    data = {"families": families, "dumbbell_variance": var, "ladders": ladders,
             "source": "studies/presets.py from studies/results/tradeoff/*/tradeoff.json"}
     out_file.write_text(json.dumps(data, indent=2) + "\n")
     print(f"written {out_file}")
