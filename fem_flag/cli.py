@@ -64,22 +64,8 @@ def _scene(args):
     scene = load_scene(args.scene)
     overrides = _parse_set(getattr(args, "set", None))
     level = getattr(args, "accuracy", None)
-    if level:
-        # --accuracy overrides the scene file's own settings of the preset's keys; --set overrides both
-        from .presets import fill
-        from .scene import scene_from_dict
-
-        d = scene.model_dump(mode="json", exclude_unset=True)
-        minimal = {"geometry": d["geometry"], "polymer": {"model": (d.get("polymer") or {}).get("model", "none")}}
-        try:
-            keys = fill(minimal, level)[1]["filled"] if minimal["polymer"]["model"] != "auto" else []
-        except KeyError as err:
-            raise SceneError(err.args[0]) from None
-        for dotted in keys:
-            section, key = dotted.split(".", 1)
-            (d.get(section) or {}).pop(key, None)
-        d["run"] = {**(d.get("run") or {}), "accuracy": level}
-        scene = scene_from_dict(d)
+    if level:  # --accuracy overrides the scene file's own settings of the preset's keys; --set both
+        scene = scene.with_accuracy(level)
     return scene.with_updates(**overrides) if overrides else scene
 
 

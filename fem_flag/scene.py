@@ -324,6 +324,32 @@ class Scene(_Strict):
         except KeyError as err:
             raise ValueError(err.args[0]) from None
 
+    def with_accuracy(self, level: str) -> "Scene":
+        """A copy run at accuracy ``level`` whose preset replaces this scene's own settings of the
+        preset's keys (what ``--accuracy`` does; ``[run] accuracy`` in a file keeps the file's keys).
+
+        Raises
+        ------
+        SceneError
+            Unknown level, or no measured preset for the scene's family.
+        """
+        from .presets import LEVELS, fill
+
+        if level not in LEVELS:
+            raise SceneError(f"accuracy = {level!r}: must be one of {', '.join(LEVELS)}")
+        d = self.model_dump(mode="json", exclude_unset=True)
+        model = (d.get("polymer") or {}).get("model", "none")
+        if model != "auto":
+            try:
+                keys = fill({"geometry": d["geometry"], "polymer": {"model": model}}, level)[1]["filled"]
+            except KeyError as err:
+                raise SceneError(err.args[0]) from None
+            for dotted in keys:
+                section, key = dotted.split(".", 1)
+                (d.get(section) or {}).pop(key, None)
+        d["run"] = {**(d.get("run") or {}), "accuracy": level}
+        return scene_from_dict(d)
+
     def accuracy_record(self) -> dict | None:
         """What the accuracy preset asked for, and which of it the scene kept (``filled``) or set
         itself (``overridden``), for results.json."""

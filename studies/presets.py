@@ -140,20 +140,14 @@ def _base(source):
     return load_scene(ROOT.parent / source) if isinstance(source, str) else scene_from_dict(source)
 
 
-def reference(source, ref, head: str) -> dict:
-    """The verification scene's reference value of ``head``: from its trade-off table, or Richardson
-    over a ladder of h_body (ratio √2) run here."""
-    from fem_flag.runner import run
-
-    if isinstance(ref, str):
-        r = json.loads((tables / ref / "tradeoff.json").read_text())["reference"][head]
-        return {"value": r["value"], "uncertainty": r["uncertainty"] / abs(r["value"]), "method": r["method"]}
-    base = _base(source)
-    values = [run(base.with_updates(mesh={"h_body": h})).observables[head] for h in ref]
-    p = observed_order(values, math.sqrt(2))[-1]
-    value = values[-1] + (values[-1] - values[-2]) / (math.sqrt(2) ** p - 1) if p > 0.5 else values[-1]
-    return {"value": value, "uncertainty": abs(value - values[-1]) / abs(value),
-            "method": f"Richardson over h_body {', '.join(map(str, ref))} (observed order {p:.2f})"}
+def reference(table_name: str, head: str) -> dict | None:
+    """The verification scene's reference value of ``head``, from its own trade-off table (None
+    if that table has not been run)."""
+    path = tables / table_name / "tradeoff.json"
+    if not path.exists():
+        return None
+    r = json.loads(path.read_text())["reference"][head]
+    return {"value": r["value"], "uncertainty": r["uncertainty"] / abs(r["value"]), "method": r["method"]}
 
 
 def verify(family: str, level: str, entry: dict, source, ref: dict) -> dict:
@@ -213,7 +207,10 @@ def main(skip_verify: bool = False) -> dict:
             levels = families.get(fam, {})
             if not levels:
                 continue
-            ref = reference(source, ref_spec, next(iter(levels.values()))["headline"])
+            ref = reference(ref_spec, next(iter(levels.values()))["headline"])
+            if ref is None:
+                print(f"verify {fam}: no trade-off table {ref_spec} yet (fem-flag study tradeoff {source})")
+                continue
             for level, e in levels.items():
                 v = verify(fam, level, e, source, ref)
                 checks.append(v)
