@@ -10,14 +10,17 @@ dumbbell set-up (studies, tests, benchmarks) with the same checkpoint writer.
 from __future__ import annotations
 
 import logging
+import shutil
 import tempfile
 import time
 from pathlib import Path
 
 from .driver import Driver, RunResult
+from .figures import pictures
 from .fem.resources import forced_memory
 from .io.checkpoint import read_checkpoint, restore_generator
 from .io.results import vertex_fields, write_json, write_structure, write_vtu
+from .io.timeseries import FieldSeriesWriter
 from .io.writers import BreakdownWriter, CheckpointWriter
 from .models import CoupledResult, simulate
 from .models.dumbbells import OnStep
@@ -28,16 +31,12 @@ logger = logging.getLogger(__name__)
 
 __all__ = ["run", "simulate_coupled", "write_outputs", "OutputError", "prepare_output", "read_resume"]
 
-#: Structure-map PNGs of a dumbbell helix run: binned key -> colour-bar label.
-STRUCTURE_LABELS = {"trace": "tr(tau_p)", "n1": "tau_tt - tau_rr", "density": "n / n_p"}
-
-
 class OutputError(ValueError):
     """The output directory cannot be used as asked (one line for the user; CLI exit status 2)."""
 
 
 #: Files whose presence marks an output directory as holding an earlier run.
-RUN_FILES = ("results.json", "checkpoint.h5", "results.partial.json", "breakdown.json")
+RUN_FILES = ("results.json", "checkpoint.h5", "results.partial.json", "breakdown.json", "fields_series.pvd")
 
 
 def prepare_output(out: Path, resume: bool, force: bool) -> None:
@@ -62,6 +61,7 @@ def prepare_output(out: Path, resume: bool, force: bool) -> None:
     if held and not resume:  # overwriting: no stale checkpoint or report of the earlier run may remain
         for f in held:
             (out / f).unlink()
+        shutil.rmtree(out / "fields_series", ignore_errors=True)  # the frames of fields_series.pvd
     try:
         out.mkdir(parents=True, exist_ok=True)
         with tempfile.NamedTemporaryFile(dir=out, prefix=".write-test-"):
@@ -136,6 +136,8 @@ def run(scene: Scene | str | Path, out: Path | str | None = None, cache_dir: Pat
         if resume:
             restart = read_resume(out, scene)
         ops.append(BreakdownWriter(out / "breakdown.json"))
+        if scene.output.fields_every:  # before the checkpoint writer: a checkpointed step has its frame
+            ops.append(FieldSeriesWriter(out, scene.output.fields_every))
         ops.append(CheckpointWriter(out / "checkpoint.h5", scene.polymer.checkpoint_every,
                                     existing=out / "checkpoint.h5" if resume else None, scene=scene,
                                     partial=out / "results.partial.json",
@@ -201,44 +203,7 @@ def write_outputs(result: RunResult, out: Path) -> dict:
         files["structure"] = write_structure(result.structure, out / "structure.h5")
     if result.scene.output.png:
         try:
-            files.update(_pictures(result, point_data, out))
+            files.update(pictures(result, point_data, out))
         except Exception as err:  # a plot must never cost the numbers
             logger.warning("PNG not written: %s", err)
-    return files
-
-
-def _pictures(result: RunResult, point_data: dict, out: Path) -> dict:
-    """The PNGs of a result, framed by the case's view (``section`` of a 3-D field or a 2-D ``plane``)."""
-    from .viz.export import binned_png, plane_contour_png, triangle_png
-
-    m, view, name = result.body_mesh.mesh, result.view, result.scene.name
-    body = m.subdomains["body"]
-    continuum = (result.polymer or {}).get("model") == "oldroyd-b"
-    tau_label = "tr(tau_p)/(eta_p omega) " + ("at t_end (Oldroyd-B)" if continuum
-                                              else "time-averaged, projected on the mesh")
-    files = {}
-    if view["kind"] == "plane":
-        def draw(scalar, path, label):
-            return triangle_png(m.p.T, m.t.T, point_data, scalar, path, body_cells=body, label=label,
-                                title=f"{name}: {label or scalar} ({view['frame']})", window=view["window"])
-    else:
-        origin = view["origin"]
-
-        def draw(scalar, path, label):
-            title = f"{name}: {label or 'speed'} on the section x = {origin[0]:.3g}"
-            if label is None:
-                title += f" ({view['frame']})"
-            return plane_contour_png(m.p.T, m.t.T, point_data, scalar, path, origin=origin, normal=view["normal"],
-                                     body_cells=body, title=title, window=view["window"])
-    files["png"] = draw("velocity magnitude", out / "cross_section.png", None)
-    if "tau_p_trace" in point_data:
-        files["png_tau_p_trace"] = draw("tau_p_trace", out / "tau_p_trace.png", tau_label)
-    st = result.structure
-    if st is not None:
-        for key, label in STRUCTURE_LABELS.items():
-            files[f"png_{key}"] = binned_png(
-                st["edges"], st[key], out / f"structure_{key}.png",
-                title=(f"{name}: {label}, mean of {st['snapshots']} snapshots, "
-                       f"t = {st['window'][0]:.3g}-{st['window'][1]:.3g} (helical symmetry)"),
-                label=label)
     return files

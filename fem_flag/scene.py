@@ -276,6 +276,9 @@ class OutputSpec(_Strict):
     # dumbbell scenes: bin size (1/k) of the helical-symmetry structure maps, averaged over ~50
     # snapshots of the second half of the run (the reference study used 0.02 with 4e6 dumbbells)
     bin_size: Positive = 0.05
+    # unsteady scenes: the fields every this many steps as a ParaView time series
+    # (DIR/fields_series.pvd + fields_series/step_*.vtu); None (the default): not written
+    fields_every: Annotated[Int, Field(ge=1)] | None = None
 
 
 class Scene(_Strict):
@@ -299,6 +302,8 @@ class Scene(_Strict):
             )
         if self.polymer.model == "none" and self.time is not None:
             raise ValueError("time: a Newtonian scene has no time loop; [time] needs a polymer model")
+        if self.polymer.model == "none" and self.output.fields_every is not None:
+            raise ValueError("output.fields_every: a Newtonian scene has no time loop to write fields from")
         if self.geometry.kind == "sheet":
             if self.polymer.model in ("hookean", "fene"):
                 raise ValueError(f"polymer.model = {self.polymer.model!r}: sheet scenes take 'none' or 'oldroyd-b'")

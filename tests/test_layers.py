@@ -18,7 +18,7 @@ LAYER = {
     "kernels": 0, "analytic": 0, "stats": 0, "numbers": 0, "provenance": 0, "errors": 0,
     "fem": 1, "mesh": 2, "polymer": 3, "scene": 4, "scenes": 4, "operations": 5,
     "cases": 6, "models": 7, "driver": 8, "io": 9, "viz": 9,
-    "runner": 10, "studies": 10, "cli": 10, "sweep": 10, "__init__": 11,
+    "runner": 10, "figures": 10, "studies": 10, "cli": 10, "sweep": 10, "__init__": 11,
 }
 
 

@@ -51,7 +51,7 @@ def write_json(data: dict, path: Path) -> Path:
 
 
 #: Polymer fields the models put at the mesh vertices (written to fields.vtu as they are).
-POLYMER_VERTEX_FIELDS = ("polymer_density", "tau_p", "tau_p_trace", "tau_p_n1")
+POLYMER_VERTEX_FIELDS = ("polymer_density", "tau_p", "tau_p_trace", "tau_p_n1", "conformation")
 
 
 def vertex_fields(n_vertices: int, fields: dict) -> dict:

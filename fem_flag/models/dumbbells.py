@@ -127,6 +127,28 @@ class DumbbellStepper:
             e.details.update(cause=e.reason, time=e.step * self.dt, failed_step=e.step + 1)
             raise
 
+    def field_frame(self) -> dict:
+        """The current fields for a time series (:class:`fem_flag.io.timeseries.FieldSeriesWriter`),
+        at t = step·dt: the mesh (``points``, ``cells``, ``body_cells``) and ``fields`` as for
+        fields.vtu — ``u``, ``p``: the coupled flow of the last step (solved at its start, t − dt,
+        with the ensemble's spring forces), and this one snapshot of the ensemble projected on the
+        mesh (:class:`~fem_flag.polymer.stress.MeshStructure`: ``polymer_density``, ``tau_p``,
+        ``tau_p_trace``, ``tau_p_n1``; one snapshot of N dumbbells, so as noisy as N makes it)."""
+        eng, s = self.engine, self.state
+        setup = eng.setup
+        mesh = setup.evaluator.mesh
+        if getattr(self, "_snapshot", None) is None:
+            p = self.params
+            self._snapshot = MeshStructure(setup.problem, setup.evaluator, volume=setup.volume,
+                                           n_dumbbells=p.dumbbells, De=p.De, b=p.b if p.b is not None else math.inf)
+        snap = self._snapshot
+        snap.clear()
+        snap.add(s.rc, s.Q, s.step * self.dt)
+        u, pres = getattr(eng, "last_flow", None) or eng.base_flow()
+        body = (getattr(mesh, "subdomains", None) or {}).get("body")
+        return {"t": s.step * self.dt, "points": mesh.p.T, "cells": mesh.t.T, "body_cells": body,
+                "fields": {"u": u, "p": pres, **snap.fields()}}
+
     def checkpoint_payload(self, series: dict) -> dict:
         """What :func:`fem_flag.io.checkpoint.write_checkpoint` stores."""
         s = self.state

@@ -81,6 +81,18 @@ class OldroydStepper:
         obs["min_eigenvalue"] = sol.monitor.min_eig[-1]
         return sol.time, obs
 
+    def field_frame(self) -> dict:
+        """The current fields for a time series (:class:`fem_flag.io.timeseries.FieldSeriesWriter`):
+        the mesh (``points`` (n, dim), ``cells``, ``body_cells``), the time ``t`` and ``fields`` as
+        for fields.vtu: ``u`` (P2), ``p`` (P1) and the vertex fields of :func:`stress_fields`
+        (τ_p, tr τ_p, N1 in 3-D and the conformation c)."""
+        sol, params = self.sol, self.meta.get("params", {})
+        fields = {"u": sol.u, "p": sol.p}
+        if "gamma" in params:
+            fields.update(stress_fields(sol, params["gamma"], params.get("De")))
+        return {"t": sol.time, "points": sol.mesh.p.T, "cells": sol.mesh.t.T, "body_cells": sol.body_cells,
+                "fields": fields}
+
     def checkpoint_payload(self, series: dict) -> dict:
         """What :func:`fem_flag.io.checkpoint.write_checkpoint` stores: the solver's state (numpy
         arrays and scalars), the series so far and :attr:`meta`; no generator state."""
@@ -116,15 +128,28 @@ def restore_from(sol, restart: dict, meta: dict) -> dict:
     return {k: [float(x) for x in np.asarray(v).ravel()] for k, v in restart["series"].items()}
 
 
-def stress_fields(sol, gamma: float) -> dict:
+def stress_fields(sol, gamma: float, De: float | None = None) -> dict:
     """Vertex fields of the P1 polymer stress, by η_p ω: ``tau_p`` (diagonal, then xy, xz, yz)
-    and its trace."""
+    and its trace; in 3-D also ``tau_p_n1`` = τ_θθ − τ_rr (polar components about the x axis,
+    as the dumbbells' :class:`~fem_flag.polymer.stress.MeshStructure`); with ``De`` also the
+    ``conformation`` c = I + De τ_p (same component order; η_p = γ and λ = De in these units)."""
     dim = sol.mesh.dim()
     nv = sol.mesh.p.shape[1]
     tau = sol.tau[:, :, :nv] / (gamma if gamma > 0 else 1.0)
     pairs = [(i, i) for i in range(dim)] + [(i, j) for i in range(dim) for j in range(i + 1, dim)]
-    return {"tau_p": np.stack([tau[i, j] for i, j in pairs], axis=1),
-            "tau_p_trace": sum(tau[i, i] for i in range(dim))}
+    out = {"tau_p": np.stack([tau[i, j] for i, j in pairs], axis=1),
+           "tau_p_trace": sum(tau[i, i] for i in range(dim))}
+    if dim == 3:
+        y, z = sol.mesh.p[1], sol.mesh.p[2]
+        r = np.hypot(y, z)
+        r[r == 0] = 1.0
+        c, s = y / r, z / r  # e_r = (0, c, s), e_theta = (0, -s, c)
+        t_rr = c * c * tau[1, 1] + 2 * c * s * tau[1, 2] + s * s * tau[2, 2]
+        t_tt = s * s * tau[1, 1] - 2 * c * s * tau[1, 2] + c * c * tau[2, 2]
+        out["tau_p_n1"] = t_tt - t_rr
+    if De is not None:
+        out["conformation"] = np.stack([float(i == j) + De * tau[i, j] for i, j in pairs], axis=1)
+    return out
 
 
 class OldroydModel:
@@ -166,7 +191,7 @@ class OldroydModel:
         obs.update(plan.extra)
         obs["averaging_window"] = qs["window"]
         obs["min_conformation_eigenvalue"] = float(series["min_eigenvalue"].min())
-        fields = {"u": sol.u, "p": sol.p, **stress_fields(sol, ps.gamma)}
+        fields = {"u": sol.u, "p": sol.p, **stress_fields(sol, ps.gamma, ps.De)}
         polymer = {"model": "oldroyd-b", "De": ps.De, "gamma": ps.gamma, "log_conformation": ps.log_conformation,
                    "quasi_steady": qs,
                    "solver": {"steps": sol.steps, "stress_factorizations": sol.stress_factorizations,

@@ -562,6 +562,7 @@ class CoupledEngine:
         loads = [self._blocked_load(state.rc, state.Q, cells, state.step, lo=e[g], hi=e[g + 1])
                  for g in range(len(e) - 1)]
         u, pres, load, seen = self.group_flows(loads)
+        self.last_flow = (u, pres)  # the coupled flow at t_n, read by the fields time series
         t0 = time.perf_counter()
         obs = self.setup.observe(u, pres, load, (state, self))
         self.timings["observe"] += time.perf_counter() - t0

@@ -170,6 +170,12 @@ class MeshStructure:
         self.snapshots += 1
         self.times.append(float(t))
 
+    def clear(self) -> None:
+        """Forget every snapshot (the located-cell hints are kept: they only speed location)."""
+        self.sums[:] = 0.0
+        self.snapshots = 0
+        self.times = []
+
     def state(self) -> dict:
         """The sums so far (numpy arrays and scalars), for a checkpoint."""
         out = {"sums": self.sums, "snapshots": self.snapshots, "times": np.asarray(self.times, dtype=float)}
