@@ -28,7 +28,40 @@ from .scene import Scene
 
 logger = logging.getLogger(__name__)
 
-__all__ = ["Driver", "RunResult"]
+__all__ = ["Driver", "RunResult", "summary"]
+
+#: Observables a summary shows first (when present), with their ``_se``.
+HEADLINE = ("U", "torque", "drag", "U_over_U0", "N_over_N0", "D_over_D0", "U_over_U_N", "U_N")
+
+
+def _number(v) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+
+def summary(kind: str, scene: dict, observables: dict, mesh: dict | None = None, series: dict | None = None,
+            timings: dict | None = None, files: list[str] | None = None) -> str:
+    """A few lines on a run for the eye (``print(result)``): the scene, the mesh, the headline
+    observables with their standard errors, the time series' extent and the wall time."""
+    g, pm = scene.get("geometry", {}), (scene.get("polymer") or {}).get("model", "none")
+    lines = [f"{kind}: scene {scene.get('name', '?')!r} ({g.get('kind', '?')}, polymer {pm})"]
+    if mesh:
+        lines.append("  mesh: " + ", ".join(f"{k} {mesh[k]}" for k in ("cells", "velocity_dofs") if k in mesh))
+    shown = [k for k in HEADLINE if _number(observables.get(k))]
+    if not shown:
+        shown = [k for k, v in observables.items() if _number(v) and not k.endswith("_se")][:6]
+    for k in shown:
+        se = observables.get(f"{k}_se")
+        lines.append(f"  {k} = {observables[k]:.6g}" + (f" ± {se:.2g}" if _number(se) and se else ""))
+    if series and len(series.get("t", [])):
+        t = series["t"]
+        lines.append(f"  series: {len(t)} steps, t = {float(t[0]):.4g} .. {float(t[-1]):.4g}"
+                     + (f"; averaged over t = {observables['averaging_window'][0]:.4g} .. {observables['averaging_window'][1]:.4g}"
+                        if observables.get("averaging_window") else ""))
+    if timings and _number(timings.get("total")):
+        lines.append(f"  wall time: {timings['total']:.1f} s")
+    if files:
+        lines.append("  files: " + ", ".join(files))
+    return "\n".join(lines)
 
 
 @dataclass
@@ -48,6 +81,12 @@ class RunResult:
     body_mesh: object = field(repr=False, default=None)
     solver: object = field(repr=False, default=None)  # the factored solver, reusable for more right-hand sides
     view: dict = field(repr=False, default_factory=dict)  # how the case frames its pictures
+
+    def __str__(self) -> str:
+        return summary("RunResult", self.scene.to_dict(), self.observables, self.mesh_info, self.series, self.timings)
+
+    def __repr__(self) -> str:
+        return self.__str__()
 
     def to_dict(self) -> dict:
         """results.json: scene, observables, mesh, solver, timings, provenance (+ polymer, series)."""

@@ -83,7 +83,7 @@ def _section_pictures(result, point_data: dict, out: Path, evaluator) -> dict:
     files["png"] = section_png(
         s["a"], s["b"], np.where(fluid, speed, np.nan), out / "cross_section.png", label="speed |u|  (ω/k)",
         title=f"{name}: speed{how['where']}, streamlines of the in-plane flow ({how['frame']})",
-        axis_labels=how["axes"], body=s["body"], flow=(np.where(fluid, ua, 0.0), np.where(fluid, ub, 0.0)))
+        axis_labels=how["axes"], body=s["body"], contours=24, lines=False, flow=(np.where(fluid, ua, 0.0), np.where(fluid, ub, 0.0)))
     continuum = (result.polymer or {}).get("model") == "oldroyd-b"
     when = "at t_end" if continuum else "time-averaged"
     for key, (fname, label, signed) in CONTOURS.items():

@@ -30,7 +30,7 @@ def _pyplot():
 def section_png(a: np.ndarray, b: np.ndarray, values: np.ndarray, path: Path, *, label: str,
                 title: str = "", axis_labels: tuple[str, str] = ("y (1/k)", "z (1/k)"),
                 body: np.ndarray | None = None, flow: tuple[np.ndarray, np.ndarray] | None = None,
-                contours: int | None = None, symmetric: bool = False, cmap: str = "viridis",
+                contours: int | None = None, lines: bool = True, symmetric: bool = False, cmap: str = "viridis",
                 figsize: tuple[float, float] = (6.4, 5.2), dpi: int = 90) -> Path:
     """Draw ``values`` on the grid (a, b) of a plane to ``path``.
 
@@ -44,7 +44,8 @@ def section_png(a: np.ndarray, b: np.ndarray, values: np.ndarray, path: Path, *,
     body : (nb, na) bool, True inside the body: outlined in black and hatched grey.
     flow : the in-plane velocity components (each (nb, na)) along a and b: streamlines, their
         width growing with the in-plane speed.
-    contours : draw this many filled contour levels (with contour lines) instead of a colour map.
+    contours : draw about this many filled contour levels instead of a smooth colour map (smaller
+        files: a PNG of flat bands compresses well); ``lines``: with contour lines.
     symmetric : a colour scale symmetric about 0 (for signed quantities such as N1), diverging.
     """
     plt = _pyplot()
@@ -68,7 +69,8 @@ def section_png(a: np.ndarray, b: np.ndarray, values: np.ndarray, path: Path, *,
 
         levels = MaxNLocator(contours, symmetric=symmetric).tick_values(lo, hi)
         im = ax.contourf(a, b, v, levels=levels, cmap=cmap, extend="neither")
-        ax.contour(a, b, v, levels=levels, colors="k", linewidths=0.3, alpha=0.5)
+        if lines:
+            ax.contour(a, b, v, levels=levels, colors="k", linewidths=0.3, alpha=0.5)
     else:
         im = ax.pcolormesh(a, b, v, cmap=cmap, vmin=lo, vmax=hi, shading="gouraud")
     if flow is not None:
