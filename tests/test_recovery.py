@@ -3,7 +3,10 @@
 Each test runs ``fem-flag run`` in a subprocess on the coarse helix (a shared mesh cache, so
 every run sees the same mesh) and compares with an uninterrupted run of the same scene:
 observables, series and the polymer vertex fields must be bit-identical (the dumbbell engine is
-deterministic given its checkpointed generator state, cell hints and structure sums).
+deterministic given its checkpointed generator state, cell hints and structure sums), and so
+must the ParaView time series (``[output] fields_every``, not a divisor of ``checkpoint_every``
+so that a killed run usually leaves frames after its last checkpoint, which the resume drops
+and writes again): the same frames at the same times with the same fields.
 """
 
 from __future__ import annotations
@@ -43,6 +46,7 @@ dt = 0.02
 t_end = 0.6
 [output]
 png = false
+fields_every = 4
 """
 
 
@@ -93,6 +97,20 @@ def _same_results(a: Path, b: Path) -> None:
     va, vb = (meshio.read(x / "fields.vtu") for x in (a, b))
     for k in ("velocity", "tau_p", "polymer_density"):
         assert np.array_equal(va.point_data[k], vb.point_data[k], equal_nan=True), k
+    _same_frames(a, b, ("velocity", "tau_p", "polymer_density"))
+
+
+def _same_frames(a: Path, b: Path, keys) -> None:
+    """The two runs' time series: the same steps and times, bit-identical fields, no stray file."""
+    from fem_flag.io.timeseries import read_pvd
+
+    fa, fb = (read_pvd(x / "fields_series.pvd") for x in (a, b))
+    assert [(f["t"], f["step"]) for f in fa] == [(f["t"], f["step"]) for f in fb] and fa
+    assert sorted(p.name for p in (b / "fields_series").iterdir()) == [f["file"].name for f in fb]
+    for x, y in zip(fa, fb):
+        pa, pb = meshio.read(x["file"]).point_data, meshio.read(y["file"]).point_data
+        for k in keys:
+            assert np.array_equal(pa[k], pb[k], equal_nan=True), (x["step"], k)
 
 
 def test_sigkill_between_checkpoints_then_resume_is_bit_identical(setup):
@@ -183,6 +201,7 @@ dt = 0.05
 t_end = 0.6
 [output]
 png = false
+fields_every = 2
 """
 
 
@@ -205,6 +224,7 @@ def test_oldroyd_sigkill_then_resume_is_bit_identical(tmp_path):
     assert ra["observables"] == rb["observables"] and ra["series"] == rb["series"]
     va, vb = (meshio.read(x / "fields.vtu") for x in (ref, out))
     assert np.array_equal(va.point_data["tau_p"], vb.point_data["tau_p"])
+    _same_frames(ref, out, ("velocity", "pressure", "tau_p", "conformation"))
 
 
 def test_prepare_output_refuses_resumes_and_overwrites(tmp_path):

@@ -29,7 +29,7 @@ def small_run(name: str, tmp_path, **extra) -> dict:
     assert settings["full"] is False  # the small settings say so, and the scripts skip full-only checks
     if "cache_dir" in mod.PARAMETERS:
         settings["cache_dir"] = tmp_path / "meshes"
-    if name in ("bd_vs_oldroyd", "sheet_oldroyd"):  # their out is a directory: exercise the writers
+    if name in ("bd_vs_oldroyd", "sheet_oldroyd", "pictures"):  # their out is a directory: exercise the writers
         settings["out"] = tmp_path / "out"
     return mod.main(**settings)
 
@@ -92,6 +92,10 @@ def check_bd_vs_oldroyd(r, tmp_path):
     assert "BD_blowup" not in row and row["OB"]["N_over_N0"] > 1
     assert (tmp_path / "out" / "bd_vs_oldroyd.json").stat().st_size > 0
     assert (tmp_path / "out" / "transients.png").stat().st_size > 0
+
+
+def check_pictures(r, tmp_path):
+    assert len(r["sizes"]) == 9 and all(10_000 < s < 150_000 for s in r["sizes"].values())
 
 
 CHECKS = {name[len("check_"):]: f for name, f in globals().items() if name.startswith("check_")}

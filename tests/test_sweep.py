@@ -250,6 +250,9 @@ def test_dumbbell_sweep_one_or_two_workers_bit_identical_and_resumed(tmp_path, m
     two, one = table(tmp_path / "two"), table(tmp_path / "one")
     assert [r["status"] for r in one] == ["done", "done"] and "U_over_U0_se" in one[0]
     assert one == two
+    # the report draws each unsteady point's series.png (the points ran with output.png = false)
+    points = [d for d in (tmp_path / "one" / "points").iterdir() if d.is_dir()]
+    assert len(points) == 2 and all((d / "series.png").stat().st_size > 10_000 for d in points)
 
 
 @pytest.mark.parametrize("file", sorted((REPO / "studies" / "sweeps").glob("*.toml")), ids=lambda p: p.name)

@@ -7,7 +7,9 @@
 solve) and ``X_reliable`` (false where the run lists ``X`` among its ``unreliable_errors``).
 ``sweep_combined.csv`` / ``combined``: the repeats of a point combined — ``n`` finished repeats,
 the mean of ``X`` and ``X_se``: the standard error of the mean across repeats when n ≥ 2, the
-single run's otherwise.  ``sweep.png``: each observable against the first axis.
+single run's otherwise.  ``sweep.png``: each observable against the first axis.  Every finished
+unsteady point also gets its ``series.png`` (:func:`fem_flag.figures.series_picture`, from its
+results.json) if its run did not draw one (e.g. ``output.png = false``).
 """
 
 from __future__ import annotations
@@ -165,6 +167,24 @@ def _plot(sweep: Sweep, combined: list[dict], names: list[str], path: Path) -> P
     return sweep_png(first or "point", panels, path, title=f"sweep of {sweep.scene} ({len(sweep.points)} runs)")
 
 
+def _point_series(sweep: Sweep, out: Path) -> None:
+    """series.png in every finished point directory whose run has a series and drew none."""
+    from ..figures import series_picture
+
+    for p in sweep.points:
+        d = out / "points" / p.hash
+        if (d / "series.png").exists() or not (d / "results.json").exists():
+            continue
+        res = _read(d / "results.json") or {}
+        if not res.get("series"):
+            continue
+        try:
+            series_picture(res["series"], (res.get("polymer") or {}).get("quasi_steady"), d / "series.png",
+                           title=f"{sweep.scene} point {p.index}: " + ", ".join(f"{k} = {v}" for k, v in p.values.items()))
+        except Exception as err:  # noqa: BLE001 - a plot must never cost the tables
+            logger.warning("%s/series.png not written: %s", d, err)
+
+
 def write_report(sweep: Sweep, out: str | Path, cluster: dict | None = None, invocation: dict | None = None) -> dict:
     """Write sweep.csv, sweep_combined.csv, sweep.json and sweep.png from ``out/points``.
 
@@ -200,6 +220,7 @@ def write_report(sweep: Sweep, out: str | Path, cluster: dict | None = None, inv
         "combined": combined,
     }
     files["json"] = write_json(doc, out / "sweep.json")
+    _point_series(sweep, out)
     try:
         png = _plot(sweep, combined, names, out / "sweep.png")
         if png:
