@@ -88,7 +88,7 @@ def section_png(a: np.ndarray, b: np.ndarray, values: np.ndarray, path: Path, *,
     ax.set_ylim(b[0], b[-1])
     ax.set_xlabel(axis_labels[0])
     ax.set_ylabel(axis_labels[1])
-    cb = fig.colorbar(im, ax=ax, shrink=0.9)
+    cb = fig.colorbar(im, ax=ax, shrink=0.9 * min(1.0, 1.25 * aspect))  # as tall as a wide view
     cb.set_label(label)
     if title:
         ax.set_title(fill(title, 58), fontsize=9)
