@@ -37,7 +37,7 @@ from .viz.structure import structure_png
 
 logger = logging.getLogger(__name__)
 
-__all__ = ["pictures", "series_picture", "SERIES_LABELS", "GRID"]
+__all__ = ["GRID", "SERIES_LABELS", "pictures", "series_picture"]
 
 #: Grid nodes per direction of a sampled section (200: a node every 0.5-1 % of the view, finer
 #: than the body's cells, so neither the far-field nor the body mesh shows).
@@ -61,8 +61,8 @@ def _section(result, point_data: dict, evaluator) -> tuple[dict, dict]:
     """The fields sampled on the case's picture plane, and how to label it."""
     m, view = result.body_mesh.mesh, result.view
     p1 = {k: point_data[k] for k in CONTOURS if k in point_data}
-    common = dict(period=result.body_mesh.period, p2={"u": result.fields["u"]}, p1=p1,
-                  body_cells=m.subdomains["body"], evaluator=evaluator, n=GRID)
+    common = {"period": result.body_mesh.period, "p2": {"u": result.fields["u"]}, "p1": p1,
+              "body_cells": m.subdomains["body"], "evaluator": evaluator, "n": GRID}
     if view["kind"] == "plane":  # a 2-D mesh: the whole period in x, |y| <= window
         x0, x1 = float(m.p[0].min()), float(m.p[0].max())
         w = min(view["window"], float(np.abs(m.p[1]).max()))

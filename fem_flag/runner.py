@@ -1,9 +1,10 @@
 """Run a scene and write what it produced: the top of the package, above the driver, io and viz.
 
 :func:`run` composes :class:`fem_flag.driver.Driver` with the file-writing operations
-(checkpoints, breakdown report) and, at the end, the writers: ``results.json`` (first, so a
-failing picture loses nothing), ``fields.vtu``, ``structure.h5`` and the PNGs the case's view and
-the fields present call for.  :func:`simulate_coupled` is the library entry for a prepared
+(checkpoints, breakdown report, the fields time series of ``[output] fields_every``) and, at the
+end, the writers: ``results.json`` (first, so a failing picture loses nothing), ``fields.vtu``,
+``structure.h5`` and the PNGs (:mod:`fem_flag.figures`) the case's view and the fields present
+call for.  :func:`simulate_coupled` is the library entry for a prepared
 dumbbell set-up (studies, tests, benchmarks) with the same checkpoint writer.
 """
 
@@ -16,8 +17,8 @@ import time
 from pathlib import Path
 
 from .driver import Driver, RunResult
-from .figures import pictures
 from .fem.resources import forced_memory
+from .figures import pictures
 from .io.checkpoint import read_checkpoint, restore_generator
 from .io.results import vertex_fields, write_json, write_structure, write_vtu
 from .io.timeseries import FieldSeriesWriter
@@ -30,6 +31,7 @@ from .scene import Scene, load_scene
 logger = logging.getLogger(__name__)
 
 __all__ = ["run", "simulate_coupled", "write_outputs", "OutputError", "prepare_output", "read_resume"]
+
 
 class OutputError(ValueError):
     """The output directory cannot be used as asked (one line for the user; CLI exit status 2)."""

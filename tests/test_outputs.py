@@ -72,8 +72,8 @@ def test_picture_matches_its_baseline(hookean, request, baseline):
 
 def test_a_changed_picture_fails_the_comparison(hookean, tmp_path):
     # the same section drawn without its streamlines must not pass as the baseline
-    from fem_flag.figures import _section
     from fem_flag.fem.points import PointEvaluator
+    from fem_flag.figures import _section
     from fem_flag.io.results import vertex_fields
     from fem_flag.viz.section import section_png
 

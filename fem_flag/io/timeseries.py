@@ -35,7 +35,7 @@ from .results import vertex_fields, write_vtu
 
 logger = logging.getLogger(__name__)
 
-__all__ = ["FieldSeriesWriter", "read_pvd", "PVD_NAME", "FRAMES_DIR"]
+__all__ = ["FRAMES_DIR", "PVD_NAME", "FieldSeriesWriter", "read_pvd"]
 
 PVD_NAME = "fields_series.pvd"
 FRAMES_DIR = "fields_series"
