@@ -34,3 +34,21 @@ def test_refinement_study_writes_table(tmp_path):
     change = data["analysis"]["torque"]["change"][1]
     assert 0 < change < 0.1  # a refinement of a resolved spheroid changes the torque by a few %
     assert files["png"].stat().st_size > 0
+
+
+def test_undefined_richardson_is_null_with_a_reason(tmp_path):
+    # U of the helix under body-only refinement (changes growing): the observed order is ≤ 0, so
+    # no Richardson estimate; the JSON must be strict (null, not NaN) and say why.
+    from fem_flag.studies.refine import _tabulate
+
+    scene = load_scene("helix-newtonian")
+    rows = [{"level": i, "h_body": 0.1 / 2**i, "h_far": 1.5, "cells": 1, "velocity_dofs": 1, "pressure_dofs": 1,
+             "wall_seconds": 0.0, "U": u, "torque": n}
+            for i, (u, n) in enumerate([(0.18278, 11.66), (0.18255, 11.79), (0.18207, 11.82)])]
+    table = _tabulate(scene, rows)
+    data = json.loads(write_refinement(table, tmp_path)["json"].read_text())  # strict: no NaN token
+    assert data["summary"]["U"]["richardson"] is None
+    assert "do not shrink" in data["summary"]["U"]["note"]
+    assert data["summary"]["torque"]["note"] is None and data["summary"]["torque"]["richardson"] > 11.82
+    alternating = _tabulate(scene, [dict(r, U=u) for r, u in zip(rows, (1.0, 2.0, 1.5))])
+    assert "alternate" in alternating["summary"]["U"]["note"]

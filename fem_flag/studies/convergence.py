@@ -22,6 +22,24 @@ def observed_order(values: np.ndarray, ratio: float) -> np.ndarray:
     return p
 
 
+def order_note(values: np.ndarray) -> str | None:
+    """Why the observed order (and so the Richardson estimate) of the last level is undefined,
+    or None when it is defined: the reason written beside a ``null`` in a results file."""
+    v = np.asarray(values, float)
+    if v.size < 3:
+        return f"needs three levels, have {v.size}"
+    d1, d2 = v[-2] - v[-3], v[-1] - v[-2]
+    if d1 == 0 or d2 == 0:
+        return "two successive levels are equal: no observed order"
+    if np.sign(d1) != np.sign(d2):
+        return (f"changes alternate in sign ({d1:+.3g}, {d2:+.3g}): not in the asymptotic range, "
+                "no observed order or Richardson estimate")
+    if abs(d2) >= abs(d1):
+        return (f"changes do not shrink (|{d1:.3g}| then |{d2:.3g}|): observed order <= 0, "
+                "no Richardson estimate")
+    return None
+
+
 def richardson(values: np.ndarray, ratio: float, order: float | None = None) -> np.ndarray:
     """Richardson estimate v_i + (v_i − v_{i-1}) / (ratio^p − 1) at each level.
 

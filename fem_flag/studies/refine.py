@@ -13,7 +13,7 @@ from ..io.results import write_json
 from ..runner import run
 from ..scene import Scene
 from ..viz.plots import convergence_png
-from .convergence import flatten_observables, observed_order, richardson
+from .convergence import flatten_observables, observed_order, order_note, richardson
 
 logger = logging.getLogger(__name__)
 
@@ -38,7 +38,8 @@ def refinement_study(
 
     Returns a dict with ``rows`` (one per level: h, cells, dofs, observables,
     wall time), per-observable ``change`` (relative change from the previous
-    level), observed ``order`` and ``richardson`` estimates, and ``summary``.
+    level), observed ``order`` and ``richardson`` estimates, ``note`` (why the last order or
+    Richardson entry is undefined, written as null), and ``summary``.
     With ``out`` the table is rewritten after every level, so a level that
     fails (e.g. out of memory) loses nothing already computed.
     """
@@ -94,6 +95,7 @@ def _tabulate(scene: Scene, rows: list[dict]) -> dict:
             "change": change.tolist(),
             "order": observed_order(v, 2.0).tolist(),
             "richardson": richardson(v, 2.0).tolist(),
+            "note": order_note(v),  # the reason when the last order / Richardson estimate is null
         }
         for r, c, p, e in zip(rows, change, analysis[name]["order"], analysis[name]["richardson"]):
             r[f"{name}.change"], r[f"{name}.order"], r[f"{name}.richardson"] = c, p, e
@@ -103,6 +105,7 @@ def _tabulate(scene: Scene, rows: list[dict]) -> dict:
             "last_change": a["change"][-1],
             "order": a["order"][-1],
             "richardson": a["richardson"][-1],
+            "note": a["note"],
         }
         for name, a in analysis.items()
     }
