@@ -102,7 +102,10 @@ def cmd_study(args) -> int:
 
         if args.levels < 1:
             raise SceneError("--levels must be ≥ 1")
-        table = refinement_study(scene, levels=args.levels, progress=True, out=out, refine=args.refine)
+        if not args.ratio > 1:
+            raise SceneError(f"--ratio must be > 1, got {args.ratio}")
+        table = refinement_study(scene, levels=args.levels, progress=True, out=out, refine=args.refine,
+                                 ratio=args.ratio)
         files = write_refinement(table, out)
     else:
         from .studies.penalty import penalty_study, write_penalty
@@ -205,9 +208,10 @@ def build_parser() -> argparse.ArgumentParser:
     st = sub.add_parser("study", help="refinement or penalty study")
     st.add_argument("study", choices=["refine", "penalty"])
     st.add_argument("scene", help="TOML path or embedded scene name")
-    st.add_argument("--levels", type=int, default=3, help="refinement levels (h_body halved each)")
+    st.add_argument("--levels", type=int, default=3, help="refinement levels (h_body divided by --ratio each)")
     st.add_argument("--refine", choices=["body", "all"], default="body",
-                    help="halve h_body only (default) or h_body and h_far")
+                    help="divide h_body only (default) or h_body, h_far and growth (uniform refinement)")
+    st.add_argument("--ratio", type=float, default=2.0, help="refinement ratio per level (> 1; default 2)")
     st.add_argument("--eps", nargs="+", default=["1e-4", "1e-5", "1e-6", "1e-7"], help="penalty values")
     st.add_argument("--out", help="output directory")
     st.add_argument("--set", action="append", metavar="SECTION.KEY=VALUE", help="override a scene key")

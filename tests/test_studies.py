@@ -52,3 +52,32 @@ def test_undefined_richardson_is_null_with_a_reason(tmp_path):
     assert data["summary"]["torque"]["note"] is None and data["summary"]["torque"]["richardson"] > 11.82
     alternating = _tabulate(scene, [dict(r, U=u) for r, u in zip(rows, (1.0, 2.0, 1.5))])
     assert "alternate" in alternating["summary"]["U"]["note"]
+
+
+def test_uniform_refinement_scales_growth_too(monkeypatch, tmp_path):
+    # "all" must shrink the size field everywhere: h_body, h_far and growth divided by the ratio
+    # (with growth fixed the near field is never refined and U converges to a growth-dependent value).
+    import fem_flag.studies.refine as refine
+
+    seen = []
+
+    class Fake:
+        def __init__(self, scene):
+            m = scene.mesh
+            seen.append((m.h_body, m.h_far, m.growth))
+            self.observables = {"U": 0.18 + m.h_body**2 + m.growth**2}
+            self.mesh_info = {"cells": 1, "velocity_dofs": 1, "pressure_dofs": 1}
+
+    monkeypatch.setattr(refine, "run", lambda scene, cache_dir=None: Fake(scene))
+    scene = load_scene("helix-newtonian").with_updates(mesh={"h_body": 0.1, "h_far": 1.5, "growth": 0.5})
+    r = 2**0.5
+    table = refinement_study(scene, levels=3, refine="all", ratio=r)
+    assert seen == [pytest.approx((0.1 / r**i, 1.5 / r**i, 0.5 / r**i), rel=1e-12) for i in range(3)]
+    assert [row["growth"] for row in table["rows"]] == pytest.approx([0.5 / r**i for i in range(3)], rel=1e-12)
+    # the order is computed with the ratio used: U − 0.18 ∝ h² exactly here
+    assert table["summary"]["U"]["order"] == pytest.approx(2.0, abs=1e-9)
+    seen.clear()
+    refinement_study(scene, levels=2, refine="body")
+    assert [s[1:] for s in seen] == [(1.5, 0.5), (1.5, 0.5)]
+    with pytest.raises(ValueError, match="ratio"):
+        refinement_study(scene, levels=2, ratio=1.0)

@@ -28,13 +28,21 @@ def refinement_study(
     cache_dir=None,
     out: Path | None = None,
     refine: str = "body",
+    ratio: float = 2.0,
 ) -> dict:
-    """Run ``scene`` at h_body, h_body/2, … (``levels`` runs) and tabulate.
+    """Run ``scene`` at h_body, h_body/ratio, … (``levels`` runs) and tabulate.
 
-    ``refine = "body"`` halves h_body only (the far-field size h_far stays);
-    ``"all"`` halves h_far too, a uniform refinement (measured on the default
-    helix: halving h_far alone moves U by 0.18 % and the torque by 0.09 %, so
-    a body-only study does not converge U below that level).
+    ``refine = "body"`` divides h_body only (h_far and the growth stay); ``"all"`` divides
+    h_body, h_far **and** the size-field growth by ``ratio``, a uniform refinement: the size at
+    distance d from the body, min(h_far, h_body + growth·d), then shrinks by ``ratio``
+    everywhere.  Dividing h_body and h_far at a fixed growth (what ``"all"`` did before) leaves the
+    near and intermediate field (d ≳ h_body/growth) at the same relative resolution growth·d, so
+    its error never goes away: on the default helix halving the growth at h_body = 0.07 moves U by
+    −0.33 % and N by −0.6 %, more than the h_body steps move them, and those ladders' U changes
+    did not shrink (README, "Convergence of the swimming speed").  A body-only study therefore
+    converges to the value of its growth and h_far, not to the continuum.  A uniform level costs
+    about ratio³ × the cells of the previous one: ratio = √2 (``--ratio 1.4142``) is the
+    affordable ladder.
 
     Returns a dict with ``rows`` (one per level: h, cells, dofs, observables,
     wall time), per-observable ``change`` (relative change from the previous
@@ -46,11 +54,14 @@ def refinement_study(
 
     if refine not in ("body", "all"):
         raise ValueError(f"refine must be 'body' or 'all', got {refine!r}")
+    if not ratio > 1:
+        raise ValueError(f"ratio must be > 1, got {ratio}")
     rows = []
-    h0, hf0 = scene.mesh.h_body, scene.mesh.h_far
+    h0, hf0, g0 = scene.mesh.h_body, scene.mesh.h_far, scene.mesh.growth
     for i in range(levels):
-        h = h0 / 2**i
-        sizes = {"h_body": h, "h_far": hf0 / 2**i} if refine == "all" else {"h_body": h}
+        f = float(ratio) ** -i
+        h = h0 * f
+        sizes = {"h_body": h, "h_far": hf0 * f, "growth": g0 * f} if refine == "all" else {"h_body": h}
         level_scene = scene.with_updates(mesh=sizes)
         t0 = time.perf_counter()
         res = run(level_scene, cache_dir=cache_dir)
@@ -61,6 +72,7 @@ def refinement_study(
                 "level": i,
                 "h_body": h,
                 "h_far": level_scene.mesh.h_far,
+                "growth": level_scene.mesh.growth,
                 "cells": res.mesh_info["cells"],
                 "velocity_dofs": res.mesh_info["velocity_dofs"],
                 "pressure_dofs": res.mesh_info["pressure_dofs"],
@@ -74,17 +86,17 @@ def refinement_study(
                 i + 1, levels, h, rows[-1]["cells"], wall,
                 ", ".join(f"{k}={v:.6g}" for k, v in obs.items()),
             )
-        table = _tabulate(scene, rows)
+        table = _tabulate(scene, rows, ratio)
         if out is not None:
             write_refinement(table, out)
     return table
 
 
-def _tabulate(scene: Scene, rows: list[dict]) -> dict:
+def _tabulate(scene: Scene, rows: list[dict], ratio: float = 2.0) -> dict:
     rows = [{k: v for k, v in r.items() if not k.endswith((".change", ".order", ".richardson"))} for r in rows]
     names = [
         k for k in rows[0]
-        if k not in ("level", "h_body", "h_far", "cells", "velocity_dofs", "pressure_dofs", "wall_seconds")
+        if k not in ("level", "h_body", "h_far", "growth", "cells", "velocity_dofs", "pressure_dofs", "wall_seconds")
     ]
     analysis = {}
     for name in names:
@@ -93,8 +105,8 @@ def _tabulate(scene: Scene, rows: list[dict]) -> dict:
         analysis[name] = {
             "values": v.tolist(),
             "change": change.tolist(),
-            "order": observed_order(v, 2.0).tolist(),
-            "richardson": richardson(v, 2.0).tolist(),
+            "order": observed_order(v, ratio).tolist(),
+            "richardson": richardson(v, ratio).tolist(),
             "note": order_note(v),  # the reason when the last order / Richardson estimate is null
         }
         for r, c, p, e in zip(rows, change, analysis[name]["order"], analysis[name]["richardson"]):
@@ -109,7 +121,7 @@ def _tabulate(scene: Scene, rows: list[dict]) -> dict:
         }
         for name, a in analysis.items()
     }
-    return {"scene": scene.to_dict(), "rows": rows, "analysis": analysis, "summary": summary}
+    return {"scene": scene.to_dict(), "ratio": ratio, "rows": rows, "analysis": analysis, "summary": summary}
 
 
 def write_refinement(table: dict, out: Path) -> dict:
