@@ -31,7 +31,7 @@ Stable keys (more may be added, unknown keys are errors)::
     h_far = 1.5                        # element size far away
     growth = 0.5                       # size increase per unit distance
     [flow]
-    lateral_boundary = "zero-gradient" | "no-slip"
+    lateral_boundary = "zero-gradient" | "no-slip" | "rotlet"   # rotlet: Newtonian helix, unbounded far field
     penalty = 1e-7                     # ε of the body penalty term
     solver = "auto" | "direct" | "schur-cg" | "minres"
     [polymer]
@@ -179,7 +179,8 @@ class MeshSpec(_Strict):
 
 
 class FlowSpec(_Strict):
-    lateral_boundary: Literal["zero-gradient", "no-slip"] = "zero-gradient"
+    # rotlet: zero-gradient plus the unbounded rotlet far field (Newtonian helix; fem_flag.fem.farfield)
+    lateral_boundary: Literal["zero-gradient", "no-slip", "rotlet"] = "zero-gradient"
     # measured: ε = 1e-6 leaves the helix torque 0.1–0.2 % low, 1e-7 about 0.02 %
     penalty: Annotated[Float, Field(gt=0, lt=1)] = 1e-7
     solver: Literal["auto", "direct", "schur-cg", "minres"] = "auto"
@@ -308,6 +309,9 @@ class Scene(_Strict):
             if self.polymer.model == "oldroyd-b" and self.time is None:
                 raise ValueError("time: polymer.model = 'oldroyd-b' needs [time] dt and t_end")
             return self._builder_rules()
+        if self.flow.lateral_boundary == "rotlet" and (self.geometry.kind != "helix" or self.polymer.model != "none"):
+            raise ValueError("flow.lateral_boundary = 'rotlet' is built for the Newtonian helix "
+                             "(geometry.kind = 'helix', polymer.model = 'none')")
         if self.polymer.model in ("hookean", "fene") and self.geometry.kind == "spheroid":
             g = self.geometry
             if g.outer != "box":

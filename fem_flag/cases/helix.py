@@ -8,7 +8,10 @@ Force-free swimming.  With zero-gradient (natural) lateral boundaries the net x-
 vanishes by construction (polymer loads, too, sum to zero per dumbbell), so the helix is
 force-free, and its speed is the uniform translation that brings the far field to rest,
 U = −⟨u_x⟩_lateral (the mean over the lateral boundary).  Adding a uniform translation changes no
-force, so N is the force-free torque.  With no-slip walls, two solves (held rotation, unit
+force, so N is the force-free torque.  The zero pseudo-traction makes the box fluid co-rotate
+slightly (:mod:`fem_flag.fem.farfield`), which lowers U by ≈ 1.2/L² relatively (0.8 % at the
+default L = 10); ``flow.lateral_boundary = "rotlet"`` (Newtonian only) imposes the unbounded
+rotlet far field instead, leaving U within 0.05 % of L = 20 from L = 10 on.  With no-slip walls, two solves (held rotation, unit
 translation) give the resistance matrix F = a U − b ω, N = −b U + d ω (the reference study's
 Eq. 17), so U = b/a and N = d − b²/a; reciprocity (the x-force of the held rotation equals the
 torque of the unit translation) is reported as a check.
@@ -26,6 +29,7 @@ import time
 
 import numpy as np
 
+from fem_flag.fem.farfield import rotlet_traction_load
 from fem_flag.fem.observables import (
     body_force_and_torque,
     boundary_mean,
@@ -90,8 +94,12 @@ class HelixCase(Case):
 
     def newtonian(self, scene, problem, solver, bm) -> tuple[dict, dict]:
         u, p, F, N = respond(problem, solver, 0.0, 1.0)
+        if scene.flow.lateral_boundary == "rotlet":
+            u, p, F, N, gamma = with_rotlet_far_field(problem, solver, bm, u, p, F, N)
         obs = {"torque": float(N[0]), "force_x_rotation": float(F[0])}
-        if scene.flow.lateral_boundary == "zero-gradient":
+        if scene.flow.lateral_boundary == "rotlet":
+            obs["far_field_torque_per_length"] = gamma
+        if scene.flow.lateral_boundary in ("zero-gradient", "rotlet"):
             obs["U"] = -boundary_mean(problem, lateral_facets(bm), u[0])
         else:
             _, _, Ft, Nt = respond(problem, solver, 1.0, 0.0)
@@ -160,6 +168,21 @@ class HelixCase(Case):
     def helical_structure(self, scene) -> dict:
         g = scene.geometry
         return {"alpha": math.cos(g.phi), "period": g.period}
+
+
+def with_rotlet_far_field(problem, solver, bm, u, p, F, N):
+    """The held rotation with the rotlet far field on the lateral boundary (:mod:`fem_flag.fem.farfield`).
+
+    The response to the unit rotlet pseudo-traction (body at rest) is superposed with the weight
+    Γ that makes Γ the torque per unit length the body exerts: Γ = (N_0 + Γ N_1)/L_x, so
+    Γ = N_0/(L_x − N_1).  One more back-solve of the same factorisation.  Returns u, p, F, N of
+    the sum and Γ (η_s ω/k²).
+    """
+    load = rotlet_traction_load(problem, lateral_facets(bm))
+    u1, p1 = problem.expand(solver.solve(problem.rhs(load=load)))
+    F1, N1 = body_force_and_torque(problem, u1, np.zeros_like(u1))
+    gamma = float(N[0] / (bm.period - N1[0]))
+    return u + gamma * u1, p + gamma * p1, F + gamma * F1, N + gamma * N1, gamma
 
 
 def rotating_oldroyd(case: Case, scene, bm, timings: dict, helix: bool) -> OldroydPlan:
