@@ -1,5 +1,5 @@
 """The rotlet far field on the helix's lateral boundary (fem_flag.fem.farfield): U without the box's
-1/L² co-rotation bias, and the pseudo-traction identity it rests on."""
+1/L² co-rotation bias, and the rotlet pseudo-traction it imposes."""
 
 import math
 
@@ -41,15 +41,14 @@ def test_rotlet_traction_is_the_rotlet_gradient():
 
 
 def test_rotlet_far_field_removes_the_box_bias(tmp_path):
-    # Measured at h_body 0.1: the zero-gradient box lowers U by ≈ 1.2/L² (L 7 vs 14: expected 1.8 %);
-    # with the rotlet far field L = 7 is 0.17 % below L = 20 (the helical modes' e^{-2π r/L_x} tail).
-    # Bounds: zero-gradient must differ by > 1.2 % (two thirds of the expected 1.8 %); the rotlet
-    # by < 0.6 % (0.17 % plus three times the 0.13 % mesh noise of a difference of two meshes at
-    # h_body 0.1: sd 0.09 % per mesh over five shifts).
+    # Measured at h_body 0.1 (one mesh each): zero-gradient U(7)/U(14) − 1 = −1.39 % (the co-rotation
+    # law 0.76/L² gives −1.16 %, the helical modes' tail at L = 7 about −0.17 % more); rotlet −0.25 %.
+    # Bounds: zero-gradient below −0.9 %, rotlet within ±0.65 %: each 3 × the 0.13 % mesh noise of a
+    # difference of two meshes (sd 0.09 % per mesh at h_body 0.1, five shifts) from the measurement.
     zg = _U(7.0, "zero-gradient", tmp_path) / _U(14.0, "zero-gradient", tmp_path) - 1
     rot = _U(7.0, "rotlet", tmp_path) / _U(14.0, "rotlet", tmp_path) - 1
-    assert zg < -0.012, zg
-    assert abs(rot) < 0.006, rot
+    assert zg < -0.009, zg
+    assert abs(rot) < 0.0065, rot
 
 
 def test_rotlet_only_for_the_newtonian_helix():

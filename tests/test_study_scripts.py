@@ -29,7 +29,7 @@ def small_run(name: str, tmp_path, **extra) -> dict:
     assert settings["full"] is False  # the small settings say so, and the scripts skip full-only checks
     if "cache_dir" in mod.PARAMETERS:
         settings["cache_dir"] = tmp_path / "meshes"
-    if name in ("bd_vs_oldroyd", "sheet_oldroyd"):  # their out is a directory: exercise the writers
+    if name in ("bd_vs_oldroyd", "sheet_oldroyd", "u_convergence"):  # their out is a directory: exercise the writers
         settings["out"] = tmp_path / "out"
     return mod.main(**settings)
 
@@ -92,6 +92,12 @@ def check_bd_vs_oldroyd(r, tmp_path):
     assert "BD_blowup" not in row and row["OB"]["N_over_N0"] > 1
     assert (tmp_path / "out" / "bd_vs_oldroyd.json").stat().st_size > 0
     assert (tmp_path / "out" / "transients.png").stat().st_size > 0
+
+
+def check_u_convergence(r, tmp_path):
+    assert all(lv["U"] > 0 for lv in r["levels"]) and len(r["rows"]) == 4
+    assert (tmp_path / "out" / "u_convergence.csv").stat().st_size > 0
+    assert len(list((tmp_path / "out" / "runs").glob("*.json"))) == 4  # the per-run cache
 
 
 CHECKS = {name[len("check_"):]: f for name, f in globals().items() if name.startswith("check_")}

@@ -9,9 +9,9 @@ vanishes by construction (polymer loads, too, sum to zero per dumbbell), so the 
 force-free, and its speed is the uniform translation that brings the far field to rest,
 U = −⟨u_x⟩_lateral (the mean over the lateral boundary).  Adding a uniform translation changes no
 force, so N is the force-free torque.  The zero pseudo-traction makes the box fluid co-rotate
-slightly (:mod:`fem_flag.fem.farfield`), which lowers U by ≈ 1.2/L² relatively (0.8 % at the
-default L = 10); ``flow.lateral_boundary = "rotlet"`` (Newtonian only) imposes the unbounded
-rotlet far field instead, leaving U within 0.05 % of L = 20 from L = 10 on.  With no-slip walls, two solves (held rotation, unit
+slightly (:mod:`fem_flag.fem.farfield`), which lowers U and N by ≈ 0.76/L² relatively (0.76 % at
+the default L = 10); ``flow.lateral_boundary = "rotlet"`` (Newtonian only) imposes the unbounded
+rotlet far field instead, leaving U at L = 10 within 0.04 % of L = 20.  With no-slip walls, two solves (held rotation, unit
 translation) give the resistance matrix F = a U − b ω, N = −b U + d ω (the reference study's
 Eq. 17), so U = b/a and N = d − b²/a; reciprocity (the x-force of the held rotation equals the
 torque of the unit translation) is reported as a check.

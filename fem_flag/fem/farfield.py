@@ -11,9 +11,9 @@ so with a zero pseudo-traction the fluid must hold a net vorticity N_x, twice wh
 flow holds: far from a body of torque Γ per unit length the flow is the 2-D rotlet
 u = Γ/(4π) (0, −z, y)/ρ² (ρ² = y² + z²), whose circulation is Γ/2.  The excess Γ/2 spread over the
 box is a spurious co-rotation of the box fluid, roughly Ω ≈ N_x/(4 L_x L²) for a box of side L
-(0.7 % of ω for the default helix at L = 10), which slows the swimming speed in proportion: the
-zero-gradient box underestimates U by ≈ 1.2/L² relatively (measured 0.79 % at L = 10, 0.19 % at
-L = 20).
+(0.7 % of ω for the default helix at L = 10), which slows the helix relative to the fluid: the
+zero-gradient box underestimates U and N by ≈ 0.76/L² relatively (measured on the default helix:
+0.76 % at L = 10, 0.19 % at L = 20).
 
 :func:`rotlet_traction_load` is the load ∫_Γ t_R·v dS of the pseudo-traction t_R = (∇u_R)·n of
 the unit rotlet (Γ = 1; its pressure is zero).  Imposing Γ·t_R with Γ = N_x / L_x (the torque per
