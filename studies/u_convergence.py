@@ -14,9 +14,16 @@ causes with one experiment each, every run on the Newtonian default helix (helix
 * true uniform refinement: h_body, h_far and growth scaled together (h(x) scaled everywhere);
 * the box (lateral_size) at fixed body mesh;
 * the straight-sided filament's volume deficit: the same ladder with the CAD radius raised so that
-  the tetrahedral body has the exact volume π r_f²·2π.
+  the tetrahedral body has the exact volume π r_f²·2π;
+* the estimator: −(volume mean of u_x) outside the helix against the lateral-boundary mean;
+* the rotlet far field on the lateral boundary (``flow.lateral_boundary = "rotlet"``), over the
+  box, h_body, h_far, growth and a uniform ladder.
 
-    python studies/u_convergence.py --out results/u_convergence     # ~1.5 h on 2 shared cores (74 runs)
+Result (README, "Convergence of the swimming speed"): growth and the zero-gradient box's
+co-rotation are as large as h_body's error and were never refined; h_body converges at an observed
+order 1.4–1.7 from 0.07 down after a pre-asymptotic step; U∞ = 0.1822 ± 0.0004.
+
+    python studies/u_convergence.py --out results/u_convergence     # 72 runs, ~1.2 h on 2 shared cores (60 min of solves measured)
 
 Every run's result is cached as ``runs/<name>.json`` under ``out``: a rerun skips finished runs
 (delete a file to redo it).  The table goes to ``out/u_convergence.json`` and ``.csv``;
