@@ -34,3 +34,50 @@ def test_refinement_study_writes_table(tmp_path):
     change = data["analysis"]["torque"]["change"][1]
     assert 0 < change < 0.1  # a refinement of a resolved spheroid changes the torque by a few %
     assert files["png"].stat().st_size > 0
+
+
+def test_undefined_richardson_is_null_with_a_reason(tmp_path):
+    # U of the helix under body-only refinement (changes growing): the observed order is ≤ 0, so
+    # no Richardson estimate; the JSON must be strict (null, not NaN) and say why.
+    from fem_flag.studies.refine import _tabulate
+
+    scene = load_scene("helix-newtonian")
+    rows = [{"level": i, "h_body": 0.1 / 2**i, "h_far": 1.5, "cells": 1, "velocity_dofs": 1, "pressure_dofs": 1,
+             "wall_seconds": 0.0, "U": u, "torque": n}
+            for i, (u, n) in enumerate([(0.18278, 11.66), (0.18255, 11.79), (0.18207, 11.82)])]
+    table = _tabulate(scene, rows)
+    data = json.loads(write_refinement(table, tmp_path)["json"].read_text())  # strict: no NaN token
+    assert data["summary"]["U"]["richardson"] is None
+    assert "do not shrink" in data["summary"]["U"]["note"]
+    assert data["summary"]["torque"]["note"] is None and data["summary"]["torque"]["richardson"] > 11.82
+    alternating = _tabulate(scene, [dict(r, U=u) for r, u in zip(rows, (1.0, 2.0, 1.5))])
+    assert "alternate" in alternating["summary"]["U"]["note"]
+
+
+def test_uniform_refinement_scales_growth_too(monkeypatch, tmp_path):
+    # "all" must shrink the size field everywhere: h_body, h_far and growth divided by the ratio
+    # (with growth fixed the near field is never refined and U converges to a growth-dependent value).
+    import fem_flag.studies.refine as refine
+
+    seen = []
+
+    class Fake:
+        def __init__(self, scene):
+            m = scene.mesh
+            seen.append((m.h_body, m.h_far, m.growth))
+            self.observables = {"U": 0.18 + m.h_body**2 + m.growth**2}
+            self.mesh_info = {"cells": 1, "velocity_dofs": 1, "pressure_dofs": 1}
+
+    monkeypatch.setattr(refine, "run", lambda scene, cache_dir=None: Fake(scene))
+    scene = load_scene("helix-newtonian").with_updates(mesh={"h_body": 0.1, "h_far": 1.5, "growth": 0.5})
+    r = 2**0.5
+    table = refinement_study(scene, levels=3, refine="all", ratio=r)
+    assert seen == [pytest.approx((0.1 / r**i, 1.5 / r**i, 0.5 / r**i), rel=1e-12) for i in range(3)]
+    assert [row["growth"] for row in table["rows"]] == pytest.approx([0.5 / r**i for i in range(3)], rel=1e-12)
+    # the order is computed with the ratio used: U − 0.18 ∝ h² exactly here
+    assert table["summary"]["U"]["order"] == pytest.approx(2.0, abs=1e-9)
+    seen.clear()
+    refinement_study(scene, levels=2, refine="body")
+    assert [s[1:] for s in seen] == [(1.5, 0.5), (1.5, 0.5)]
+    with pytest.raises(ValueError, match="ratio"):
+        refinement_study(scene, levels=2, ratio=1.0)

@@ -29,7 +29,7 @@ def small_run(name: str, tmp_path, **extra) -> dict:
     assert settings["full"] is False  # the small settings say so, and the scripts skip full-only checks
     if "cache_dir" in mod.PARAMETERS:
         settings["cache_dir"] = tmp_path / "meshes"
-    if name in ("bd_vs_oldroyd", "sheet_oldroyd", "pictures"):  # their out is a directory: exercise the writers
+    if name in ("bd_vs_oldroyd", "sheet_oldroyd", "pictures", "u_convergence"):  # out is a directory: the writers
         settings["out"] = tmp_path / "out"
     return mod.main(**settings)
 
@@ -96,6 +96,12 @@ def check_bd_vs_oldroyd(r, tmp_path):
 
 def check_pictures(r, tmp_path):
     assert len(r["sizes"]) == 9 and all(10_000 < s < 150_000 for s in r["sizes"].values())
+
+
+def check_u_convergence(r, tmp_path):
+    assert all(lv["U"] > 0 for lv in r["levels"]) and len(r["rows"]) == 4
+    assert (tmp_path / "out" / "u_convergence.csv").stat().st_size > 0
+    assert len(list((tmp_path / "out" / "runs").glob("*.json"))) == 4  # the per-run cache
 
 
 CHECKS = {name[len("check_"):]: f for name, f in globals().items() if name.startswith("check_")}
