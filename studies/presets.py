@@ -13,8 +13,9 @@ set beside the expected one::
     python studies/presets.py [--skip-verify]
 
 Checks: every preset's expected error is below its target (by construction, so it checks the
-selection); on the verification scenes the measured error is below the target, or the README says
-by how much it is not.  Results: ``studies/results/presets.json``.
+selection); on the verification scenes no preset misses its target (measured error minus the
+reference's uncertainty above it); "inconclusive" (the reference's uncertainty straddles the
+target) is reported as such.  Results: ``studies/results/presets.json``.
 """
 
 # %% [markdown]
@@ -163,13 +164,11 @@ def verify(family: str, level: str, entry: dict, source, ref: dict) -> dict:
     out = {"family": family, "level": level, "scene": scene.name, "h_body": scene.mesh.h_body,
            "expected_error": entry["expected_error"][head], "target": TARGETS[level],
            "reference": ref["value"], "reference_uncertainty": ref["uncertainty"], "reference_method": ref["method"]}
-    if TARGETS[level] < 3 * ref["uncertainty"]:
-        out["measured_error"] = None
-        out["why_not"] = "the reference is not known well enough (uncertainty above a third of the target)"
-        return out
     res = run(scene)
-    out.update(measured_error=abs(res.observables[head] - ref["value"]) / abs(ref["value"]),
-               wall_s=res.timings["total"])
+    err = abs(res.observables[head] - ref["value"]) / abs(ref["value"])
+    unc, target = ref["uncertainty"], TARGETS[level]
+    verdict = "meets" if err + unc <= target else ("misses" if err - unc > target else "inconclusive")
+    out.update(measured_error=err, verdict=verdict, wall_s=res.timings["total"])
     return out
 
 
@@ -214,14 +213,15 @@ def main(skip_verify: bool = False) -> dict:
             for level, e in levels.items():
                 v = verify(fam, level, e, source, ref)
                 checks.append(v)
-                got = "not verifiable: " + v["why_not"] if v["measured_error"] is None else f"{v['measured_error']:.2e}"
-                print(f"verify {fam} {level} on {v['scene']}: expected {v['expected_error']:.2e}, measured {got} "
-                      f"(reference ±{v['reference_uncertainty']:.1e}), target {v['target']}")
+                print(f"verify {fam} {level} on {v['scene']}: expected ≤ {v['expected_error']:.2e}, measured "
+                      f"{v['measured_error']:.2e} ± {v['reference_uncertainty']:.1e} (the reference's), target "
+                      f"{v['target']}: {v['verdict']}")
         results_file.write_text(json.dumps({"presets": data, "verification": checks}, indent=2) + "\n")
     # %% Checks
     for fam, levels in families.items():
         for level, e in levels.items():
             assert e["expected_error"][e["headline"]] <= TARGETS[level], (fam, level)
+    assert not [v for v in checks if v["verdict"] == "misses"], checks
     return {"presets": data, "verification": checks}
 
 

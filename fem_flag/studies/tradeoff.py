@@ -172,11 +172,15 @@ def tradeoff_study(scene: Scene, out: Path, budget: float | None = None, cache_d
     out = Path(out)
     (out / "rows").mkdir(parents=True, exist_ok=True)
     cfgs = configurations(scene)
-    rows, skipped, spent = [], [], 0.0
+    rows, skipped, spent, seen = [], [], 0.0, set()
     ctx = get_context("spawn")
     for i, cfg in enumerate(cfgs):
         sc = cfg.scene(scene)
-        path = out / "rows" / f"{_key(sc)}.json"
+        key = _key(sc)
+        if key in seen:  # two knobs that land on the same scene (e.g. the scene's own dt and form)
+            continue
+        seen.add(key)
+        path = out / "rows" / f"{key}.json"
         if path.exists():
             row = json.loads(path.read_text())
             if "failed" not in row:  # a failed configuration is tried again
