@@ -15,7 +15,7 @@ set beside the expected one::
 Checks: every preset's expected error is below its target (by construction, so it checks the
 selection); on the verification scenes no preset misses its target (measured error minus the
 reference's uncertainty above it); "inconclusive" (the reference's uncertainty straddles the
-target) is reported as such.  Results: ``studies/results/presets.json``.
+target) is reported as such.  
 """
 
 # %% [markdown]
@@ -33,8 +33,18 @@ from fem_flag.studies.convergence import observed_order
 
 ROOT = Path(__file__).resolve().parent
 tables = ROOT / "results" / "tradeoff"  # the trade-off studies' folders
-out_file = ROOT.parent / "fem_flag" / "data" / "presets.json"
-results_file = ROOT / "results" / "presets.json"
+out_root = None  # None: write fem_flag/data/presets.json and studies/results/presets_check.json; else into this folder
+skip_verify = False  # choose only (no runs)
+full = True  # the committed settings
+
+PARAMETERS = ("tables", "out_root", "skip_verify", "full")
+SMALL = {"skip_verify": True, "full": False}  # choose from the committed tables; write elsewhere
+
+
+def settings(**overrides):
+    from fem_flag.studies import literate
+
+    return literate.settings(globals(), PARAMETERS, overrides)
 verify_scenes = {  # family -> a scene of that family not used to build its presets; its trade-off table is the reference
     "newtonian-helix": ("studies/scenes/helix-coarse.toml", "helix-coarse"),
     "newtonian-spheroid-rotation": ("studies/scenes/spheroid-fat.toml", "spheroid-fat"),
@@ -172,10 +182,14 @@ def verify(family: str, level: str, entry: dict, source, ref: dict) -> dict:
     return out
 
 
-def main(skip_verify: bool = False) -> dict:
+def main(**overrides) -> dict:
+    p = settings(**overrides)
+    out_file = (ROOT.parent / "fem_flag" / "data" if p.out_root is None else Path(p.out_root)) / "presets.json"
+    results_file = (ROOT / "results" if p.out_root is None else Path(p.out_root)) / "presets_check.json"
+    out_file.parent.mkdir(parents=True, exist_ok=True)
     families, ladders = {}, {}
     var = None
-    for f in sorted(tables.glob("*/tradeoff.json")):
+    for f in sorted(Path(p.tables).glob("*/tradeoff.json")):
         t = json.loads(f.read_text())
         if t["family"] == "dumbbells":
             var = dumbbell_variance(t)
@@ -199,7 +213,7 @@ def main(skip_verify: bool = False) -> dict:
             print(f"{fam:30s} {level:9s} {e['configuration']:18s} expected {e['headline']} error "
                   f"{e['expected_error'][e['headline']]:.2e} ({e['wall_s']:.1f} s on {e['measured_on']})")
     checks = []
-    if not skip_verify:
+    if not p.skip_verify:
         from fem_flag import presets as P
         P._data.cache_clear()
         for fam, (source, ref_spec) in verify_scenes.items():
@@ -228,4 +242,4 @@ def main(skip_verify: bool = False) -> dict:
 if __name__ == "__main__":
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--skip-verify", action="store_true")
-    main(ap.parse_args().skip_verify)
+    main(skip_verify=ap.parse_args().skip_verify)

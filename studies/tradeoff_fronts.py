@@ -23,7 +23,7 @@ import argparse
 import math
 from pathlib import Path
 
-from fem_flag.scene import load_scene
+from fem_flag.scene import load_scene, scene_from_dict
 from fem_flag.studies import literate
 from fem_flag.studies.tradeoff import tradeoff_study, write_tradeoff
 
@@ -33,8 +33,12 @@ scenes = ("spheroid-rotation", "helix-newtonian", "studies/scenes/helix-coarse-o
 out_root = ROOT / "results" / "tradeoff"  # one folder per scene
 budget = None  # seconds of new runs per scene; None: all configurations
 only = None  # run one scene (its name) only
+full = True  # the committed scenes (the checks on the dumbbell front need them)
 
-PARAMETERS = ("scenes", "out_root", "budget", "only")
+PARAMETERS = ("scenes", "out_root", "budget", "only", "full")
+# small settings (tests): one very coarse helix, every Newtonian knob, ~1 minute
+SMALL = {"scenes": ({"name": "helix-tiny", "geometry": {"kind": "helix", "filament_radius": 0.25, "lateral_size": 5.0},
+                     "mesh": {"h_body": 0.12, "h_far": 1.5}},), "full": False}
 
 
 def settings(**overrides):
@@ -48,8 +52,10 @@ def settings(**overrides):
 def run_all(p) -> dict:
     tables = {}
     for source in p.scenes:
-        path = ROOT.parent / source if source.endswith(".toml") else source
-        scene = load_scene(path)
+        if isinstance(source, dict):
+            scene = scene_from_dict(source)
+        else:
+            scene = load_scene(ROOT.parent / source if source.endswith(".toml") else source)
         if p.only and scene.name != p.only:
             continue
         out = Path(p.out_root) / scene.name
@@ -83,7 +89,7 @@ def show(tables: dict) -> None:
 # ## Checks
 
 # %%
-def check(tables: dict) -> None:
+def check(tables: dict, p) -> None:
     for name, t in tables.items():
         assert all("failed" in r or "errors" in r for r in t["rows"]), name
         if t["family"].startswith("newtonian"):
@@ -97,7 +103,7 @@ def check(tables: dict) -> None:
             assert all(a > b for a, b in zip(changes, changes[1:])), (name, values)
             # the graded mesh away from the body over-estimates the dissipation: finer growth lowers it
             assert t["reference"][head]["corrections"]["growth"]["correction"] < 0, name
-        if t["family"] == "dumbbells":
+        if t["family"] == "dumbbells" and p.full:
             rows = {r["label"]: r for r in t["rows"] if "failed" not in r}
             n = load_scene(ROOT.parent / "studies/scenes/helix-coarse-hookean.toml").polymer.dumbbells
             full = next(r for r in t["rows"] if r["knob"] == "h_body" and "failed" not in r
@@ -112,7 +118,7 @@ def main(**overrides) -> dict:
     p = settings(**overrides)
     tables = run_all(p)
     show(tables)
-    check(tables)
+    check(tables, p)
     return tables
 
 

@@ -7,6 +7,7 @@ are replaced there by weaker ones (see each script's Checks cell).  Here we asse
 """
 
 import importlib.util
+import json
 import math
 from pathlib import Path
 
@@ -29,6 +30,8 @@ def small_run(name: str, tmp_path, **extra) -> dict:
     assert settings["full"] is False  # the small settings say so, and the scripts skip full-only checks
     if "cache_dir" in mod.PARAMETERS:
         settings["cache_dir"] = tmp_path / "meshes"
+    if "out_root" in mod.PARAMETERS:  # the folder of the results a full run commits
+        settings["out_root"] = tmp_path / "out"
     if name in ("bd_vs_oldroyd", "sheet_oldroyd", "pictures", "u_convergence"):  # out is a directory: the writers
         settings["out"] = tmp_path / "out"
     return mod.main(**settings)
@@ -92,6 +95,19 @@ def check_bd_vs_oldroyd(r, tmp_path):
     assert "BD_blowup" not in row and row["OB"]["N_over_N0"] > 1
     assert (tmp_path / "out" / "bd_vs_oldroyd.json").stat().st_size > 0
     assert (tmp_path / "out" / "transients.png").stat().st_size > 0
+
+
+def check_tradeoff_fronts(r, tmp_path):
+    (t,) = r.values()
+    assert {row["knob"] for row in t["rows"]} >= {"h_body", "growth", "h_far", "penalty", "solver"}
+    assert (tmp_path / "out" / "helix-tiny" / "tradeoff.png").stat().st_size > 0
+    assert t["pareto"]["torque"]  # a front exists
+
+
+def check_presets(r, tmp_path):
+    fams = r["presets"]["families"]
+    assert "draft" in fams["newtonian-helix"]  # the committed tables certify at least the draft helix
+    assert json.loads((tmp_path / "out" / "presets.json").read_text())["families"] == fams
 
 
 def check_pictures(r, tmp_path):

@@ -56,7 +56,7 @@ from pathlib import Path
 import numpy as np
 
 from ..io.results import write_json
-from ..scene import Scene, scene_from_dict
+from ..scene import Scene, SceneError, scene_from_dict
 from .convergence import flatten_observables, observed_order
 
 logger = logging.getLogger(__name__)
@@ -106,12 +106,25 @@ def _ladder(h: float, n: int = 4) -> list[float]:
 
 
 def configurations(scene: Scene) -> list[Config]:
-    """The configurations of the scene's family, cheapest knobs first (see the module docstring)."""
+    """The valid configurations of the scene's family, cheapest knobs first (module docstring); a
+    knob value the scene's rules refuse (e.g. an h_body above what the builder resolves) is left out."""
+    return [c for c in _candidates(scene) if _valid(c, scene)]
+
+
+def _valid(cfg: Config, scene: Scene) -> bool:
+    try:
+        cfg.scene(scene)
+    except SceneError as err:
+        logger.info("%s left out: %s", cfg.label, err)
+        return False
+    return True
+
+
+def _candidates(scene: Scene) -> list[Config]:
     m, fam = scene.mesh, family(scene)
     # dumbbells: the mesh bias against the scene's own h_body needs only coarser levels (no Richardson)
     levels = _ladder(m.h_body, 3 if fam == "dumbbells" else 4)
-    cfgs = [Config("h_body", f"h_body={h:g}", (("mesh", "h_body", h),)) for h in levels
-            if h < scene.geometry.thickness]
+    cfgs = [Config("h_body", f"h_body={h:g}", (("mesh", "h_body", h),)) for h in levels]
     if fam.startswith("newtonian"):
         cfgs += [Config("h_far", f"h_far={m.h_far * f:g}", (("mesh", "h_far", m.h_far * f),)) for f in (2.0, 0.5)
                  if m.h_far * f >= m.h_body]
