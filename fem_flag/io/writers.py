@@ -92,8 +92,10 @@ class BreakdownWriter(Operation):
         if isinstance(error, Interrupted):  # not a breakdown: the checkpoint writer keeps the state
             return
         ctx, d = march.context, error.details
-        scene = ctx["scene"]
-        data = {"scene": scene.to_dict(), "provenance": provenance(scene), "reason": d.get("cause", error.reason),
+        scene = ctx.get("scene")  # a prepared set-up run from Python (simulate_coupled) has none
+        data = {"scene": scene.to_dict() if scene is not None else None,
+                "provenance": provenance(scene) if scene is not None else None,
+                "reason": d.get("cause", error.reason),
                 "time": d.get("time"), "min_eigenvalue": d.get("min_eigenvalue"),
                 "failed_step": d.get("failed_step", error.step + 1), "newtonian": ctx.get("newtonian", {}),
                 "series": march.series}

@@ -149,7 +149,7 @@ class OnStep(Operation):
 
 
 def simulate(setup: CoupledSetup, params: PolymerParams, operations=(), restart: dict | None = None,
-             progress: bool = True) -> CoupledResult:
+             progress: bool = True, scene=None) -> CoupledResult:
     """Run the coupled time loop on a prepared set-up (a case's :meth:`coupled_setup` or
     :func:`fem_flag.cases.couette_setup`).
 
@@ -159,6 +159,8 @@ def simulate(setup: CoupledSetup, params: PolymerParams, operations=(), restart:
     restart : a checkpoint as read by :func:`fem_flag.io.checkpoint.read_checkpoint`, with ``rng``
         (the restored Generator); the run continues from it to ``params.t_end``.
     progress : a progress bar on stderr.
+    scene : the :class:`~fem_flag.scene.Scene` run, if any: put in the loop's context for the
+        operations that report it (the breakdown writer).
 
     Raises
     ------
@@ -170,7 +172,7 @@ def simulate(setup: CoupledSetup, params: PolymerParams, operations=(), restart:
     eng = CoupledEngine(setup, params)
     stepper = DumbbellStepper(eng, params, restart)
     ops = ([ProgressBar("coupled BD")] if progress else []) + list(operations)
-    march = March(stepper, stepper.series, ops, context={"newtonian": setup.newtonian, "dt": params.dt})
+    march = March(stepper, stepper.series, ops, context={"scene": scene, "newtonian": setup.newtonian, "dt": params.dt})
     t_loop = time.perf_counter()
     series = march.run()
     loop = time.perf_counter() - t_loop
@@ -264,7 +266,7 @@ class DumbbellModel:
             prefix = sampler.state_name + "."
             sampler.restore({k[len(prefix):]: v for k, v in restart["state"].items() if k.startswith(prefix)})
         t0 = time.perf_counter()
-        res = simulate(setup, params, operations=[sampler, *operations], restart=restart)
+        res = simulate(setup, params, operations=[sampler, *operations], restart=restart, scene=scene)
         timings["time_loop"] = time.perf_counter() - t0
         obs = observables(res)
         problem, solver = setup.problem, setup.solver
