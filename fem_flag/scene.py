@@ -32,7 +32,7 @@ Stable keys (more may be added, unknown keys are errors)::
     growth = 0.5                       # size increase per unit distance
     [flow]
     lateral_boundary = "zero-gradient" | "no-slip"
-    penalty = 1e-7                     # ε of the body penalty term
+    penalty = 1e-7                     # ε of the body penalty term, in [1e-12, 1)
     solver = "auto" | "direct" | "schur-cg" | "minres"
     [polymer]
     model = "none" | "hookean" | "fene"
@@ -178,11 +178,25 @@ class MeshSpec(_Strict):
         return self
 
 
+#: Smallest penalty ε: below it the body force (1/ε)∫_B (u − u_B)·v is round-off.  Measured on the
+#: coarse helix (direct solve; studies/extremes.py): the torque follows N* − cε down to 1e-11 and is
+#: off by 1e-6 at 1e-12, 1e-5 at 1e-13, 5e-3 at 1e-16 and has the wrong sign at 1e-20 (exit 0).
+PENALTY_MIN = 1e-12
+
+
 class FlowSpec(_Strict):
     lateral_boundary: Literal["zero-gradient", "no-slip"] = "zero-gradient"
     # measured: ε = 1e-6 leaves the helix torque 0.1–0.2 % low, 1e-7 about 0.02 %
     penalty: Annotated[Float, Field(gt=0, lt=1)] = 1e-7
     solver: Literal["auto", "direct", "schur-cg", "minres"] = "auto"
+
+    @model_validator(mode="after")
+    def _check(self):
+        if self.penalty < PENALTY_MIN:
+            raise ValueError(f"flow.penalty = {self.penalty!r}: must be ≥ {PENALTY_MIN:g}: below it the penalty "
+                             "force (1/ε)(u − u_B) is lost to round-off (the torque is off by 1e-5 at 1e-13 and "
+                             "has the wrong sign at 1e-20)")
+        return self
 
 
 def _check_rules(section: str, values: dict) -> None:
