@@ -40,6 +40,13 @@ def check_bacterium_speed(r, tmp_path):
     assert all(np.all(c > 0) for c in r["curves"].values())  # the cell swims forward
 
 
+def check_extremes(r, tmp_path):
+    rows = r["rows"]
+    assert [row["case"] for row in rows] == ["b=3", "Gd=3"]
+    assert [row["outcome"] for row in rows] == ["refused", "stop"] and all(row["ok"] for row in rows)
+    assert "| b = 3 |" in r["table"]
+
+
 def check_newtonian_reference(r, tmp_path):
     assert 0.9 < r["torque"] / r["torque_exact"] < 1.1
     assert r["drag"] > r["drag_exact"]  # the walls raise the drag
