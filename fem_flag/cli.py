@@ -75,6 +75,17 @@ def _resume_hint(args) -> str:
     return " ".join(words + ["--resume"])
 
 
+def _mesh_keys(args) -> str:
+    """`` (scene: geometry.… = …, mesh.h_body = …)`` for a mesh failure's message, or ''."""
+    try:
+        scene = _scene(args)
+    except (SceneError, AttributeError):
+        return ""
+    g = {k: v for k, v in scene.geometry.model_dump().items() if k != "kind"}
+    keys = [f"geometry.{k} = {v}" for k, v in g.items()] + [f"mesh.h_body = {scene.mesh.h_body}"]
+    return f" (scene: {', '.join(keys)})"
+
+
 def cmd_scenes(args) -> int:
     for name, desc in embedded_scenes().items():
         mark = " (default)" if name == DEFAULT_SCENE else ""
@@ -246,13 +257,16 @@ def main(argv: list[str] | None = None) -> int:
         format="%(asctime)s %(name)s: %(message)s",
         datefmt="%H:%M:%S",
     )
-    from .errors import Interrupted, ResourceError, RunStopped
+    from .errors import Interrupted, MeshError, ResourceError, RunStopped
     from .runner import OutputError
 
     try:
         return args.func(args)
     except (SceneError, OutputError, ResourceError) as err:
         print(f"fem-flag: error: {err}", file=sys.stderr)
+        return 2
+    except MeshError as err:  # a valid scene gmsh cannot mesh: the keys that decide the mesh
+        print(f"fem-flag: error: mesh: {err}; change mesh.h_body or mesh.growth{_mesh_keys(args)}", file=sys.stderr)
         return 2
     except Interrupted as err:  # a signal: the state after the last complete step is kept
         print(f"fem-flag: {err}; resume with: {_resume_hint(args)}", file=sys.stderr)

@@ -84,3 +84,10 @@ class ResourceError(RuntimeError):
         self.needed = int(needed)
         self.available = int(available)
         super().__init__(message)
+
+
+class MeshError(RuntimeError):
+    """The mesh generator could not mesh a valid scene (gmsh's own failure, after its fallback).
+
+    The message is one line; the command line adds the scene's geometry and mesh keys and exits
+    with status 2 (change ``mesh.h_body``/``mesh.growth`` or the geometry)."""

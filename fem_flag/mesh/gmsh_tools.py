@@ -24,6 +24,8 @@ from typing import Any
 
 import numpy as np
 
+from ..errors import MeshError
+
 logger = logging.getLogger(__name__)
 
 #: Padding (length units) used for bounding-box entity queries.  OCC bounding
@@ -304,7 +306,22 @@ def generate_and_optimize(gmsh: Any, methods: Sequence[str] = ("Relocate3D",)) -
         HXT meshes, slightly worse minimum quality).
     """
     t0 = time.perf_counter()
-    gmsh.model.mesh.generate(3)
+    try:
+        gmsh.model.mesh.generate(3)
+    except Exception as err:  # noqa: BLE001  (gmsh raises a bare Exception with its last error)
+        if gmsh.option.getNumber("Mesh.Algorithm3D") != 10:
+            raise MeshError(f"gmsh could not mesh the volume ({err})") from None
+        # HXT fails on some thin bodies (measured: the spheroid [1, 0.05] at h_body 0.025, "HXT 3D
+        # mesh failed"); gmsh's Delaunay meshes the same surface mesh
+        logger.warning("HXT 3-D meshing failed (%s); retrying with gmsh's Delaunay", err)
+        gmsh.model.mesh.clear()
+        gmsh.option.setNumber("Mesh.Algorithm3D", 1)
+        try:
+            gmsh.model.mesh.generate(3)
+        except Exception as err2:  # noqa: BLE001
+            raise MeshError(f"gmsh could not mesh the volume (HXT: {err}; Delaunay: {err2})") from None
+        if not len(gmsh.model.mesh.getElementTypes(3)):
+            raise MeshError(f"gmsh could not mesh the volume (HXT: {err}; Delaunay: no tetrahedra)")
     times = [f"generate {time.perf_counter() - t0:.2f}s"]
     for m in methods:
         t1 = time.perf_counter()
