@@ -77,10 +77,15 @@ def run_all(p) -> list[dict]:
 def table(rows: list[dict]) -> str:
     head = "| extreme | scene and settings | outcome | measured | check (limit, tolerance) | ok | s |\n|---|---|---|---|---|---|---|\n"
     lines = []
+
+    def cell(text: str) -> str:  # a '|' inside a cell (|Q|², |Δ|) would end it
+        return text.replace("|", "\\|")
+
     for r in rows:
         measured = r["measured"] + (f" ({r['note']})" if r["note"] else "")
-        ok = "yes" if r["ok"] else "**no**: " + "; ".join(r["problems"])
-        lines.append(f"| {r['extreme']} | {r['setting']} | {r['outcome']} | {measured} | {r['limit']} | {ok} | {r['seconds']:.0f} |")
+        ok = "yes" if r["ok"] else "**no**" + "".join(f": {p}" for p in r["problems"])
+        cells = [r["extreme"], r["setting"], r["outcome"], measured, r["limit"], ok, f"{r['seconds']:.0f}"]
+        lines.append("| " + " | ".join(cell(c) for c in cells) + " |")
     return head + "\n".join(lines) + "\n"
 
 

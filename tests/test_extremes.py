@@ -6,7 +6,6 @@ hang) and meets its check; the heavy cases are marked slow.  The rows' tolerance
 in fem_flag/studies/extreme_cases.py.
 """
 
-import json
 import sys
 from pathlib import Path
 
@@ -63,19 +62,10 @@ class _March:
 
 
 def test_breakdown_writer_without_a_scene(tmp_path):
+    # (the CLI side of this regression is the "Gd=3" case: exit 3, breakdown.json with the scene)
     # a prepared set-up run from Python (simulate_coupled) has no scene in the loop's context:
     # the report is still written, with the reason
     path = tmp_path / "breakdown.json"
     BreakdownWriter(path).failed(_March({"newtonian": {}}), PolymerBlowUp(3, "runaway U"))
     data = strict_json(path)
     assert data["reason"] == "runaway U" and data["scene"] is None and data["failed_step"] == 4
-
-
-def test_dumbbell_blow_up_writes_breakdown(ws):
-    # Gd = 3 on the coarse helix: connectors longer than the x-period stop the run at step 0
-    # (the "Gd=3" case checks the same through its row; here the report's content)
-    o = ws.run("regression-gd3", ['polymer.model="hookean"', "polymer.De=1.0", "polymer.Gd=3.0",
-                                  "polymer.dumbbells=50", "time.dt=0.02", "time.t_end=0.04"])
-    assert o.rc == 3 and not contract(o), (o.rc, o.stderr[-3:])
-    assert "period" in o.breakdown["reason"] and o.breakdown["scene"]["polymer"]["Gd"] == 3.0
-    assert json.dumps(o.breakdown, allow_nan=False)
