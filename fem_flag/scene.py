@@ -179,8 +179,8 @@ class MeshSpec(_Strict):
 
 
 #: Smallest penalty ε: below it the body force (1/ε)∫_B (u − u_B)·v is round-off.  Measured on the
-#: coarse helix (direct solve; studies/extremes.py): the torque follows N* − cε down to 1e-11 and is
-#: off by 1e-6 at 1e-12, 1e-5 at 1e-13, 5e-3 at 1e-16 and has the wrong sign at 1e-20 (exit 0).
+#: coarse helix (direct solve; studies/extremes.py): the torque follows N* − cε down to 1e-10 and is
+#: off by 2e-7 at 1e-11, 5e-7 at 1e-12, 1e-5 at 1e-13, 5e-3 at 1e-16 and has the wrong sign at 1e-20.
 PENALTY_MIN = 1e-12
 
 

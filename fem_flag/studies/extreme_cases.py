@@ -102,8 +102,9 @@ def de_large(ws: Workspace):
     return _row(o, "De = 10", "Oldroyd-B stress form, coarse helix, γ 0.05, dt 0.05, t 0.25 (t/λ = 0.025)",
                 f"dN/dt / (γ/De) − 1 = {rel:+.3f}; N/N0 at t=dt {n[0]:.5f}; min eig {o.obs('min_conformation_eigenvalue'):.3f}",
                 "start-up slope γ/De ± 25 % (strain 0.25), 1 ≤ N/N0 ≤ 1 + γ", abs(rel) < 0.25 and bounded,
-                note=f"N/N0 jumps to {n[0]:.4f} in the first step at any dt: the DEVSS-G term α(∇u − G) "
-                     "with α = η_p on this mesh (5 % of γ), not physics")
+                note=f"N/N0 jumps to {n[0]:.4f} in the first step, the same at dt 1e-4 and De 1: not the "
+                     "constitutive start-up (τ = 0 at t = 0); likely the DEVSS-G term α(∇u − G), α = η_p, on "
+                     "this mesh (not separated)")
 
 
 @case("De=10-long", slow=True)
@@ -359,7 +360,7 @@ def dt_small_oldroyd(ws: Workspace):
     ok = e > 0.99 and all(1 <= v <= 1.05 for v in n)
     return _row(o, "dt = 1e-4 (Oldroyd-B)", "Oldroyd-B stress form, coarse helix, De 1, 5 steps",
                 f"N/N0 {min(n):.5f}–{max(n):.5f}, min eig(c) {e:.5f}", "1 ≤ N/N0 ≤ 1 + γ, c = I + O(t): min eig > 0.99",
-                ok, note="the first-step jump (2.5e-3) is the DEVSS-G term of the coarse mesh (De = 10 row)")
+                ok, note="the first-step jump (2.5e-3 = 5 % of γ) is the one of the De = 10 row")
 
 
 @case("dt=1-oldroyd", slow=True)
