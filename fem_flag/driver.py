@@ -132,7 +132,7 @@ class Driver:
         if scene.polymer.model == "auto":
             requested = scene
             scene, self.auto = choose(scene)
-            self.auto["requested"] = requested.to_dict()["polymer"]
+            self.auto["requested"] = requested.model_dump(mode="json", exclude_unset=True).get("polymer", {})
             logger.info("auto: chose %s", self.auto["model"])
             for reason in self.auto["reasons"]:
                 logger.info("auto: %s", reason)

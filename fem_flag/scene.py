@@ -345,6 +345,8 @@ class Scene(_Strict):
     def with_accuracy(self, level: str) -> "Scene":
         """A copy run at accuracy ``level`` whose preset replaces this scene's own settings of the
         preset's keys (what ``--accuracy`` does; ``[run] accuracy`` in a file keeps the file's keys).
+        With ``polymer.model = "auto"`` the preset's family is not known before the model is
+        chosen, so the scene's own keys stay, as for ``[run] accuracy``.
 
         Raises
         ------
