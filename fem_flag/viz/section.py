@@ -13,6 +13,8 @@ from pathlib import Path
 
 import numpy as np
 
+from .save import save
+
 logger = logging.getLogger(__name__)
 
 __all__ = ["section_png"]
@@ -92,9 +94,4 @@ def section_png(a: np.ndarray, b: np.ndarray, values: np.ndarray, path: Path, *,
     cb.set_label(label)
     if title:
         ax.set_title(fill(title, 58), fontsize=9)
-    fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=dpi)
-    plt.close(fig)
-    return path
+    return save(fig, path, dpi)

@@ -11,6 +11,8 @@ from pathlib import Path
 
 import numpy as np
 
+from .save import save
+
 logger = logging.getLogger(__name__)
 
 __all__ = ["series_png"]
@@ -54,9 +56,4 @@ def series_png(t: np.ndarray, panels: list[dict], path: Path, *, window: tuple[f
         from textwrap import fill
 
         fig.suptitle(fill(title, 70), fontsize=9)
-    fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=dpi)
-    plt.close(fig)
-    return path
+    return save(fig, path, dpi)

@@ -12,6 +12,8 @@ from pathlib import Path
 
 import numpy as np
 
+from .save import save
+
 logger = logging.getLogger(__name__)
 
 __all__ = ["structure_png"]
@@ -59,9 +61,4 @@ def structure_png(edges: np.ndarray, values: np.ndarray, path: Path, *, label: s
     fig.colorbar(im, ax=ax, shrink=0.9).set_label(label)
     if title:
         ax.set_title(fill(title, 58), fontsize=9)
-    fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=dpi)
-    plt.close(fig)
-    return path
+    return save(fig, path, dpi)
