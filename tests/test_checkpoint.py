@@ -188,6 +188,13 @@ def test_damaged_checkpoints_are_refused_in_one_line(tmp_path):
     with h5py.File(edited, "r+") as f:
         f.attrs["step"] = 5
     assert "checksum" in _refused(edited)
+    # a checkpoint of the previous layout (format 2: the dumbbell step noise was a sequential numpy
+    # stream, continued from rng_state; format 3 derives it from (seed, step)) is refused by name
+    older = tmp_path / "format2.h5"
+    older.write_bytes(data)
+    with h5py.File(older, "r+") as f:
+        f.attrs["format"] = "fem_flag.coupled/2"
+    assert "format='fem_flag.coupled/2'" in _refused(older)
     # not HDF5, missing
     text = tmp_path / "text.h5"
     text.write_text("step = 4\n")

@@ -211,7 +211,11 @@ def test_blow_up_has_a_named_reason_and_keeps_the_checkpoint(helix, tmp_path):
     assert read_checkpoint(ck)["step"] == e.value.step  # last good state, written before the failure
 
 
-def test_independent_of_numba_thread_count(helix):
+@pytest.mark.parametrize("kw", [dict(model="fene", b=40.0, iterations=2),
+                                dict(model="hookean", control_variate=True, dumbbells=2001)])
+def test_independent_of_numba_thread_count(helix, kw):
+    # the step noise is drawn inside the kernels from per-dumbbell counters: 1 and 2 threads (and
+    # an odd ensemble, so the threads' chunks differ in size) must give the same bits
     if numba.config.NUMBA_NUM_THREADS < 2:
         pytest.skip("needs 2 numba threads")
     out = []
@@ -219,13 +223,13 @@ def test_independent_of_numba_thread_count(helix):
     try:
         for th in (1, 2):
             numba.set_num_threads(th)
-            out.append(simulate_coupled(params=_params(model="fene", b=40.0, iterations=2), progress=False,
-                                   setup=helix))
+            out.append(simulate_coupled(params=_params(**kw), progress=False, setup=helix))
     finally:
         numba.set_num_threads(old)
-    for k in ("rc", "Q", "cells"):
+    for k in ("rc", "Q", "cells") + (("rc_eq", "Q_eq") if kw.get("control_variate") else ()):
         assert np.array_equal(out[0].state[k], out[1].state[k]), k
-    assert np.array_equal(out[0].series["torque"], out[1].series["torque"])
+    for k in ("torque",) + (("torque_eq",) if kw.get("control_variate") else ()):
+        assert np.array_equal(out[0].series[k], out[1].series[k]), k
 
 
 def test_kramers_kirkwood_and_helical_bins():

@@ -210,6 +210,11 @@ class DirectSolver(Solver):
     def solve(self, rhs, x0=None):
         return self._f.solve(rhs)
 
+    def solve_many(self, rhs: np.ndarray) -> np.ndarray:
+        """(n, k) solutions of k right-hand sides (n, k) in one back-solve with the stored factors
+        (PARDISO's ``nrhs = k``: one pass over the factors for all columns)."""
+        return self._f.solve(rhs)
+
 
 class SchurCGSolver(Solver):
     name = "schur-cg"
@@ -298,6 +303,17 @@ class MinresSolver(Solver):
 
 
 SOLVERS = {"direct": DirectSolver, "schur-cg": SchurCGSolver, "minres": MinresSolver}
+
+
+def solve_many(solver: Solver, rhs: np.ndarray) -> np.ndarray:
+    """Solutions (n, k) of the right-hand sides ``rhs`` (n, k): one multi-right-hand-side back-solve
+    if the solver has one (direct), else column by column (the iterative solvers)."""
+    if rhs.ndim != 2:
+        raise ValueError(f"rhs must be (n, k), got shape {rhs.shape}")
+    many = getattr(solver, "solve_many", None)
+    if many is not None:
+        return many(rhs)
+    return np.column_stack([solver.solve(rhs[:, j]) for j in range(rhs.shape[1])])
 
 
 def choose_solver(n_unknowns: int) -> str:

@@ -7,7 +7,8 @@ Layout of one file::
                        (0-d datasets)
     /series/<name>     the time series recorded so far (1-D float64)
     attrs: format, step, t (1/ω), rng_state (JSON of ``rng.bit_generator.state``, ``null`` for
-           a deterministic model), meta (JSON), sha256
+           a deterministic model; for dumbbells it drives only fresh inflow dumbbells, the step
+           noise being a function of (seed, step)), meta (JSON), sha256
 
 Integrity: ``sha256`` is the SHA-256 digest of a canonical byte stream, :func:`_digest`:
 the attributes ``format``, ``step``, ``t`` (``repr`` of the float, exact), ``rng_state`` and
@@ -39,8 +40,11 @@ logger = logging.getLogger(__name__)
 
 __all__ = ["FORMAT", "CheckpointError", "read_checkpoint", "restore_generator", "write_checkpoint"]
 
-#: Layout version: 2 added scalar state entries, ``rng_state = null`` and the sha256 attribute.
-FORMAT = "fem_flag.coupled/2"
+#: Layout version: 2 added scalar state entries, ``rng_state = null`` and the sha256 attribute; 3: the
+#: dumbbell step noise is the counter-based stream of (seed, dumbbell, step) (the datasets are those of
+#: 2, but a format-2 file's ``rng_state`` was the step noise's sequential stream, so continuing it with
+#: the counter-based noise would match neither an uninterrupted old run nor a new one: refused).
+FORMAT = "fem_flag.coupled/3"
 
 _GROUPS = ("series", "state")
 

@@ -23,7 +23,7 @@ time τ = t/De).  Subtracting and adding the bead equations:
 
 with dŴ = (dW2 − dW1)/√2·(…) and dB = (dW1 + dW2)/√2 independent standard Wiener increments
 (variance of Q: 2·(2k_BT/ζ)dt = s² dτ; of rc: ½·(2k_BT/ζ)dt = (k_BT/ζ)dt, i.e. D_tr = k_BT/2ζ).
-Per step one ``standard_normal((N, 6))`` draw: columns 0–2 drive Q̂, 3–5 the mid-point.
+Per dumbbell and step six standard normals ξ (counter-based, below): 0–2 drive Q̂, 3–5 the mid-point.
 
 Statistical weight (derivation)
 -------------------------------
@@ -55,15 +55,16 @@ Time step (order of operations in :meth:`CoupledEngine.step`)
 --------------------------------------------------------------
 1. beads from (rc, Q̂); locate (warm start from the previous step's cells).
 2. spring forces F̂(Q̂); weighted point loads ±c F̂ spread onto the P2 load vector (exact transpose
-   of evaluation), one load per half of the ensemble, summed block by block (below); one
-   back-solve per half with the factored operator, added to the base flow (body velocity, solved
-   once): the whole flow u, and the field u_g each half is advected with (self-exclusion, below).
+   of evaluation), one load per half of the ensemble, summed block by block (below); all loads of
+   the step (both halves, and the twins') solved in ONE multi-right-hand-side back-solve with the
+   factored operator, added to the base flow (body velocity, solved once): the whole flow u, and
+   the field u_g each half is advected with (self-exclusion, below).
 3. observables at t_n from u: U = −⟨u_x⟩_lateral, torque N_x (drag D for a translating body; and
    the control-variate solve, below).
 4. u_g evaluated at each bead of half g → V̂0, v̄0 (+ frame drift α x̂ for the helix).
-5. ξ ~ N(0,1)^{N×6} from the run's numpy Generator, drawn block by block in dumbbell order (the
-   same stream as one draw; the only random numbers of a step, except fresh inflow connectors);
-   each block keeps its ξ for all of its correctors.
+5. ξ_i ~ N(0,1)^6 of dumbbell i at step n: Philox-4x32-10 keyed by the seed, counter (i, n), and
+   Box–Muller (:mod:`fem_flag.kernels.philox`), computed inside the kernels that use it; every
+   corrector and the twins recompute the same ξ_i from the counter (nothing stored, no draw).
 6. predictor (explicit Euler–Maruyama): Q̂* = Q̂ + (V̂0 − ½F̂(Q̂))dτ + √dτ ξ_Q,
    rc* = rc + v̄0 dt + sqrt(k_BT/ζ dt) ξ_c.
 7. correctors (``n_corr = iterations`` for FENE, ``iterations − 1`` for Hookean): the j-th pass
@@ -88,9 +89,11 @@ so the work arrays are those of one block.  With iterations = 1 each block goes 
 block is predicted first (items 4–6, and the FENE u_g^n corrector); each further corrector is then
 a pass over the blocks locating the latest iterate and spreading its loads, the back-solves of the
 summed loads, and a pass over the blocks applying the corrector; items 8–9 follow block by block.
-The blocks' noise, start-of-step velocities and iterates are kept between the passes.  The result
-does not depend on the number of numba threads; it depends on :data:`BLOCK` only through the
-summation order of the loads (round-off).
+The blocks' start-of-step velocities and iterates are kept between the passes.  Items 4–7 are one
+fused kernel per block and pass (:func:`fem_flag.kernels.coupled.predict` / ``correct``: P2
+evaluation at both beads, the noise, the predictor or corrector), so no per-bead velocity or
+noise array is written.  The result does not depend on the number of numba threads; it depends
+on :data:`BLOCK` only through the summation order of the loads (round-off).
 
 Self-exclusion (``self_exclusion=True``, the default)
 ----------------------------------------------------
@@ -101,7 +104,7 @@ its own beads: a spurious extra relaxation of the simulated dumbbell by its own 
 into two halves; each half is advected by the base flow (body, walls) plus twice the flow of
 the *other* half's loads — an unbiased estimate of the mean-field polymer flow that contains no
 dumbbell's own forces.  The observables use the whole flow (base + both halves).  Cost: two
-back-solves per step instead of one.  With ``self_exclusion=False`` every dumbbell sees the
+right-hand sides instead of one (in the same back-solve).  With ``self_exclusion=False`` every dumbbell sees the
 whole flow, its own forces included (measured on the rotating spheroid, see README).
 
 Control variate (``control_variate=True``)
@@ -112,7 +115,7 @@ is driven by the main dumbbell i's increments rotated about the x axis by θ_twi
 azimuths of the two mid-points at the start of the step), so its connector keeps tracking the
 main one in the local cylindrical frame while the main dumbbell is carried round the axis.  The
 twins' loads are never applied to the flow; they are spread and solved separately (one more
-back-solve per step, no body velocity) giving U_eq, N_eq, D_eq.  Reported U_cv = U − U_eq,
+right-hand side of the step's back-solve, no body velocity) giving U_eq, N_eq, D_eq.  Reported U_cv = U − U_eq,
 N_cv = N − N_eq; the main trajectory is identical with or without twins.
 
 Why E[N_eq] = 0: a rotation depending only on the past, applied to the present increment,
@@ -129,10 +132,13 @@ a turn: the variance *rose*, factors 0.7 for U and 0.3 for N at De = 0.5); rotat
 also co-rotate rigidly with the mean angular velocity at their radius (law-preserving, no
 consistent gain).  Measured factors of the present design: README.
 
-Random numbers: one numpy Generator per run (PCG64 seeded with ``seed``), drawn in numpy; all
-kernels are element-wise, spreading is deterministic, so results do not depend on the numba thread
-count.  Checkpoints (:mod:`fem_flag.io.checkpoint`) carry the generator state and the located-cell
-hints, so a restarted run continues bit-identically.
+Random numbers: the step noise is the counter-based stream of (seed, dumbbell index, step,
+component) (:mod:`fem_flag.kernels.philox`), so it is drawn on every thread, in any order, and a
+resumed run needs only (seed, step).  The run's numpy Generator (PCG64 seeded with ``seed``) draws
+the initial state and fresh inflow dumbbells only.  All kernels are element-wise, spreading is
+deterministic, so results do not depend on the numba thread count.  Checkpoints
+(:mod:`fem_flag.io.checkpoint`) carry the step, the generator state (for inflow) and the
+located-cell hints, so a restarted run continues bit-identically.
 """
 
 from __future__ import annotations
@@ -148,7 +154,9 @@ import numpy as np
 from fem_flag.errors import PolymerBlowUp
 from fem_flag.fem.points import Located, PointEvaluator
 from fem_flag.kernels import coupled as KC
+from fem_flag.fem.solvers import solve_many
 from fem_flag.kernels import dumbbells as KD
+from fem_flag.kernels.philox import seed_key
 from fem_flag.polymer.dumbbells import paper_initial
 from fem_flag.polymer.params import PolymerParams
 
@@ -284,14 +292,14 @@ class CoupledState:
 
 @dataclass
 class _Block:
-    """Work of dumbbells a..b (group g) within one step: the block's noise ξ (m, 6), start-of-step
-    velocities V̂0, v̄0 (m, 3), start-of-step bead cells (2m,), the latest iterate (rc, Q̂) (m, 3)
-    and, during fixed-point iterations, its located beads; θ0 the mid-point azimuths (twins)."""
+    """Work of dumbbells a..b (group g) within one step: start-of-step velocities V̂0, v̄0 (m, 3;
+    empty when no corrector needs them), start-of-step bead cells (2m,), the latest iterate
+    (rc, Q̂) (m, 3) and, during fixed-point iterations, its located beads; θ0 the mid-point
+    azimuths (twins).  The noise is not stored: every kernel recomputes it from its counter."""
 
     g: int
     a: int
     b: int
-    xi: np.ndarray
     V0: np.ndarray
     vbar0: np.ndarray
     hint: np.ndarray
@@ -318,7 +326,9 @@ class CoupledEngine:
     c : float
         Point force on the fluid per unit spring-unit force F̂, c = w H s.
     timings : dict
-        Accumulated wall time (s) per part of the step.
+        Accumulated wall time (s) per phase of the step: ``locate``, ``evaluate_integrate`` (the
+        fused P2 evaluation, noise and predictor/corrector kernels), ``spring_spread``, ``solve``
+        (the back-solves), ``boundary``, ``control_variate`` (the twins' step), ``observe``.
     diagnostics : dict
         Counts: ``fene_clips`` (connectors shortened after a bounce), ``recycled`` (inflow).
     """
@@ -338,8 +348,10 @@ class CoupledEngine:
         self.drift = np.ascontiguousarray(setup.drift, dtype=np.float64)
         self.n_u = setup.problem.n_u
         self.period = setup.period
-        self.timings = {k: 0.0 for k in ("locate", "evaluate", "spring_spread", "solve", "integrate",
-                                         "boundary", "control_variate", "observe")}
+        self.key = seed_key(params.seed)
+        self.edofs = np.ascontiguousarray(setup.evaluator.element_dofs("P2").T, dtype=np.int64)
+        self.timings = {k: 0.0 for k in ("locate", "evaluate_integrate", "spring_spread", "solve", "boundary",
+                                         "control_variate", "observe")}
         self.diagnostics = {"fene_clips": 0}
         n = params.dumbbells
         # self-exclusion (module doc): two halves, each advected by the other's doubled flow
@@ -398,13 +410,20 @@ class CoupledEngine:
 
     def solve(self, load: np.ndarray, with_body: bool = True) -> tuple[np.ndarray, np.ndarray]:
         """(u, p) of the load (3, n_u), with the body and wall velocities if ``with_body``."""
+        return self.solve_loads([load], with_body=with_body)[0]
+
+    def solve_loads(self, loads: list[np.ndarray], with_body: bool = False) -> list[tuple[np.ndarray, np.ndarray]]:
+        """(u, p) of each load (3, n_u) from ONE multi-right-hand-side back-solve with the factored
+        operator (the body and wall velocities added to every load if ``with_body``)."""
         t0 = time.perf_counter()
         pr, st = self.setup.problem, self.setup
         wv = st.wall_velocity if with_body else None
-        rhs = pr.rhs(body_velocity=st.body_velocity if with_body else None, load=load, wall_velocity=wv)
-        u, p = pr.expand(st.solver.solve(rhs), wall_velocity=wv)
+        bv = st.body_velocity if with_body else None
+        rhs = np.column_stack([pr.rhs(body_velocity=bv, load=L, wall_velocity=wv) for L in loads])
+        x = solve_many(st.solver, rhs)
+        out = [pr.expand(x[:, j], wall_velocity=wv) for j in range(len(loads))]
         self.timings["solve"] += time.perf_counter() - t0
-        return u, p
+        return out
 
     def base_flow(self) -> tuple[np.ndarray, np.ndarray]:
         """(u, p) of the body (and wall) velocity with no polymer load, solved once."""
@@ -412,15 +431,18 @@ class CoupledEngine:
             self._base = self.solve(np.zeros((3, self.n_u)))
         return self._base
 
-    def group_flows(self, loads: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[np.ndarray]]:
-        """From the per-group loads: (u, p, load) of the whole ensemble for the observables and
-        the list of fields each group is advected with — the base flow plus G/(G − 1) × the flow
-        of the other groups' loads (G = 1: the whole flow).  One back-solve per group."""
+    def group_flows(self, loads: list[np.ndarray], parts: list[tuple[np.ndarray, np.ndarray]] | None = None
+                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[np.ndarray]]:
+        """From the per-group loads (and their flows ``parts``, solved here if None): (u, p, load)
+        of the whole ensemble for the observables and the list of fields each group is advected
+        with — the base flow plus G/(G − 1) × the flow of the other groups' loads (G = 1: the
+        whole flow)."""
         ub, pb = self.base_flow()
+        if parts is None:
+            parts = self.solve_loads(loads)
         if len(loads) == 1:
-            du, dp = self.solve(loads[0], with_body=False)
+            du, dp = parts[0]
             return ub + du, pb + dp, loads[0], [ub + du]
-        parts = [self.solve(L, with_body=False) for L in loads]
         du = sum(q[0] for q in parts)
         dp = sum(q[1] for q in parts)
         G = len(loads)
@@ -428,53 +450,38 @@ class CoupledEngine:
         return ub + du, pb + dp, sum(loads), seen
 
     # --- control variate (module doc) ----------------------------------------------------------
-    def _equilibrium_observe(self, state: CoupledState) -> dict:
-        """Observables ``<key>_eq`` of the uncoupled equilibrium twins' loads alone (no body
-        velocity, no wall velocity)."""
+    def _equilibrium_load(self, state: CoupledState) -> np.ndarray:
+        """The spread loads of the equilibrium twins (never applied to the flow)."""
         t0 = time.perf_counter()
         load = self._blocked_load(state.rc_eq, state.Q_eq, state.cells_eq, state.step, "equilibrium-twin beads")
         self.timings["control_variate"] += time.perf_counter() - t0
-        u, p = self.solve(load, with_body=False)
+        return load
+
+    def _equilibrium_observe(self, load: np.ndarray, flow: tuple[np.ndarray, np.ndarray]) -> dict:
+        """Observables ``<key>_eq`` of the twins' load alone and its flow (no body or wall velocity)."""
         t0 = time.perf_counter()
-        obs = (self.setup.cv_observe or self.setup.observe)(u, p, load, None)
+        obs = (self.setup.cv_observe or self.setup.observe)(flow[0], flow[1], load, None)
         self.timings["control_variate"] += time.perf_counter() - t0
         return {k + "_eq": v for k, v in obs.items()}
 
-    def _equilibrium_advance_block(self, state: CoupledState, xi: np.ndarray, a: int, b: int,
+    def _equilibrium_advance_block(self, state: CoupledState, step: int, a: int, b: int,
                                    theta_main: np.ndarray) -> None:
-        """Twins a..b: the main scheme with V̂ = 0 and no advection, driven by ξ rotated about x
-        by θ_twin − θ_main (``theta_main``: the main mid-points' azimuth at the start of the step),
-        then the same boundaries (bounce-back, reflection, x wrap)."""
+        """Twins a..b: the main scheme with V̂ = 0 and no advection, driven by the main dumbbells'
+        noise (recomputed from its counter) rotated about x by θ_twin − θ_main (``theta_main``: the
+        main mid-points' azimuth at the start of the step), then the same boundaries."""
         t0 = time.perf_counter()
         p = self.params
         m = b - a
-        rce, Qe = state.rc_eq[a:b], state.Q_eq[a:b]
-        d = np.arctan2(rce[:, 2], rce[:, 1]) - theta_main
-        c, sn = np.cos(d), np.sin(d)
-        xr = np.empty_like(xi)
-        for j in (0, 3):  # connector and mid-point increments: x kept, (y, z) rotated
-            xr[:, j] = xi[:, j]
-            xr[:, j + 1] = c * xi[:, j + 1] - sn * xi[:, j + 2]
-            xr[:, j + 2] = sn * xi[:, j + 1] + c * xi[:, j + 2]
-        Z = np.zeros((m, 3))
-        Qn = np.empty((m, 3))
-        if p.model == "fene":
-            Qn[:] = Qe
-            KD.fene_corrector(Qn, Z, Z, self.dtau, self.b, xr, self.sqrt_dtau)
-        elif p.iterations == 1:
-            KC.hookean_predictor(Qe, Z, self.dtau, xr, self.sqrt_dtau, Qn)
-        else:
-            KC.hookean_corrector(Qe, Z, Z, self.dtau, xr, self.sqrt_dtau, Qn)
-        rcn = np.empty((m, 3))
-        KC.centre_predictor(rce, Z, self.dt, xr, self.sc, rcn)
+        mode = 0 if p.model == "fene" else (1 if p.iterations == 1 else 2)
+        rcn, Qn = np.empty((m, 3)), np.empty((m, 3))
+        KC.twin_advance(state.rc_eq[a:b], state.Q_eq[a:b], theta_main, a, self.key[0], self.key[1], step,
+                        self.dtau, self.b, mode, self.sc, rcn, Qn)
         beads = np.empty((2 * m, 3))
         KC.beads_from(rcn, Qn, self.s, beads)
         beads = self.setup.boundary(beads)
-        rcb, Qb = np.empty((m, 3)), np.empty((m, 3))
-        KC.from_beads(beads, self.s, self.setup.xmin, self.period or 0.0, rcb, Qb)
+        KC.from_beads(beads, self.s, self.setup.xmin, self.period or 0.0, state.rc_eq[a:b], state.Q_eq[a:b])
         if p.model == "fene":
-            KC.clip_fene(Qb, self.b, 1.0 - 1e-9)
-        state.rc_eq[a:b], state.Q_eq[a:b] = rcb, Qb
+            KC.clip_fene(state.Q_eq[a:b], self.b, 1.0 - 1e-9)
         self.timings["control_variate"] += time.perf_counter() - t0
 
     # --- blocks -------------------------------------------------------------------------------
@@ -506,26 +513,19 @@ class CoupledEngine:
     def _blocked_load(self, rc, Q, cells, step, what="beads", lo: int = 0, hi: int | None = None):
         """Σ over the blocks of dumbbells lo..hi of the spread weighted spring forces (fixed block
         order: the sum does not depend on the thread count); ``cells`` is updated in place."""
-        t0 = time.perf_counter()
         n = self.params.dumbbells
         load = np.zeros((3, self.n_u))
         for a, b in self._blocks(lo, hi):
+            t0 = time.perf_counter()
             _, loc = self._locate_block(rc, Q, cells, a, b, step, what)
             cells[a:b], cells[n + a:n + b] = loc.cells[: b - a], loc.cells[b - a:]
+            t1 = time.perf_counter()
             load += self.setup.evaluator.spread(self.point_forces(Q[a:b]), located=loc, n_dofs=self.n_u,
                                                 basis_kind="P2")
-        self.timings["spring_spread"] += time.perf_counter() - t0
+            t2 = time.perf_counter()
+            self.timings["locate"] += t1 - t0
+            self.timings["spring_spread"] += t2 - t1
         return load
-
-    def _velocities_block(self, u, loc, m):
-        """V̂ (connector units per λ_H) and v̄ (+ drift, flow units) of m dumbbells in the field u
-        at their located beads."""
-        t0 = time.perf_counter()
-        vel = self.setup.evaluator.evaluate(u, located=loc, basis_kind="P2")
-        V, vbar = np.empty((m, 3)), np.empty((m, 3))
-        KC.relative_and_mean(vel, self.rel_scale, self.drift, V, vbar)
-        self.timings["evaluate"] += time.perf_counter() - t0
-        return V, vbar
 
     # --- the step (module doc, items 1–9) ----------------------------------------------------
     def step(self, state: CoupledState, rng: np.random.Generator) -> dict:
@@ -535,16 +535,18 @@ class CoupledEngine:
         order).  With ``iterations = 1`` each block is predicted, corrected (FENE) and finished
         in one pass, so the work memory is that of one block.  With ``iterations > 1`` each
         fixed-point iteration is a pass over the blocks spreading the latest iterate's loads,
-        the re-solve of all of them, then a corrector pass over the blocks; the blocks' noise,
+        the re-solve of all of them, then a corrector pass over the blocks; the blocks'
         start-of-step velocities and iterates are kept between the passes (whole-ensemble
-        memory).
+        memory).  The loads of the groups and of the twins are solved in one multi-right-hand-
+        side back-solve.
 
         Parameters
         ----------
         state : CoupledState
             Mid-points, connectors and located cells at t_n = n dt; replaced by those at t_{n+1}.
         rng : numpy.random.Generator
-            The run's generator: ``standard_normal((m, 6))`` per block, in block order.
+            The run's generator, used only by an inflow ``recycle`` hook; the step's noise is the
+            counter-based stream of (seed, dumbbell, step) (module doc).
 
         Returns
         -------
@@ -561,51 +563,56 @@ class CoupledEngine:
         e = self.group_edges
         loads = [self._blocked_load(state.rc, state.Q, cells, state.step, lo=e[g], hi=e[g + 1])
                  for g in range(len(e) - 1)]
-        u, pres, load, seen = self.group_flows(loads)
+        load_eq = self._equilibrium_load(state) if p.control_variate else None
+        flows = self.solve_loads(loads + ([load_eq] if p.control_variate else []))
+        u, pres, load, seen = self.group_flows(loads, flows[:len(loads)])
         t0 = time.perf_counter()
         obs = self.setup.observe(u, pres, load, (state, self))
         self.timings["observe"] += time.perf_counter() - t0
         if p.control_variate:
-            obs.update(self._equilibrium_observe(state))
+            obs.update(self._equilibrium_observe(load_eq, flows[-1]))
+        del u, pres, load, loads, flows
+        seen = [np.ascontiguousarray(f.T) for f in seen]  # (n_u, 3) for the fused kernels
         pending = []
         for g, a, b in self._group_blocks():
-            blk = self._predict_block(state, rng, cells, seen[g], g, a, b)
+            blk = self._predict_block(state, cells, seen[g], g, a, b)
             if p.iterations == 1:
                 self._finish_block(state, blk)
             else:
                 pending.append(blk)
         for _ in range(p.iterations - 1):  # fixed-point iterations: re-solve with the latest loads
             seen = self.group_flows(self._iterate_loads(pending, state.step))[3]
+            seen = [np.ascontiguousarray(f.T) for f in seen]
             for blk in pending:
                 self._correct_block(state, blk, seen[blk.g], blk.located)
         for blk in pending:
             self._finish_block(state, blk)
         return self._finish_step(state, rng, obs, cells)
 
-    def _predict_block(self, state: CoupledState, rng: np.random.Generator, cells: np.ndarray,
-                       u: np.ndarray, g: int, a: int, b: int) -> _Block:
-        """Items 4–6 for dumbbells a..b of group g in its field ``u``; for FENE also the first
-        corrector, with the same field at the predicted beads (item 7)."""
+    def _predict_block(self, state: CoupledState, cells: np.ndarray, uT: np.ndarray, g: int, a: int,
+                       b: int) -> _Block:
+        """Items 4–6 for dumbbells a..b of group g in its field ``uT`` (n_u, 3); for FENE also the
+        first corrector, with the same field at the predicted beads (item 7)."""
         p = self.params
         m = b - a
         t0 = time.perf_counter()
         _, loc = self._locate_block(state.rc, state.Q, cells, a, b, state.step)
-        self.timings["locate"] += time.perf_counter() - t0
-        V0, vbar0 = self._velocities_block(u, loc, m)
-        xi = rng.standard_normal((m, 6))
-        t0 = time.perf_counter()
+        t1 = time.perf_counter()
         rc0, Q0 = state.rc[a:b], state.Q[a:b]
-        theta0 = np.arctan2(rc0[:, 2], rc0[:, 1]) if p.control_variate else None
+        theta0 = None
+        if p.control_variate:
+            theta0 = np.empty(m)
+            KC.azimuths(rc0, theta0)
+        keep = m if (p.model == "fene" or p.iterations > 1) else 0
+        V0, vbar0 = np.empty((keep, 3)), np.empty((keep, 3))
         Qp, rcp = np.empty((m, 3)), np.empty((m, 3))
+        KC.predict(loc.cells, loc.bary, self.edofs, uT, rc0, Q0, a, self.key[0], self.key[1], state.step,
+                   self.rel_scale, self.drift, self.dt, self.dtau, self.b, self.sc, V0, vbar0, rcp, Qp)
+        self.timings["locate"] += t1 - t0
+        self.timings["evaluate_integrate"] += time.perf_counter() - t1
+        blk = _Block(g, a, b, V0, vbar0, loc.cells, rcp, Qp, theta0)
         if p.model == "fene":
-            KD.fene_predictor(Q0, V0, self.dtau, self.b, xi, self.sqrt_dtau, Qp)
-        else:
-            KC.hookean_predictor(Q0, V0, self.dtau, xi, self.sqrt_dtau, Qp)
-        KC.centre_predictor(rc0, vbar0, self.dt, xi, self.sc, rcp)
-        self.timings["integrate"] += time.perf_counter() - t0
-        blk = _Block(g, a, b, xi, V0, vbar0, loc.cells, rcp, Qp, theta0)
-        if p.model == "fene":
-            self._correct_block(state, blk, u, self._locate_iterate(blk, state.step))
+            self._correct_block(state, blk, uT, self._locate_iterate(blk, state.step))
         return blk
 
     def _locate_iterate(self, blk: _Block, step: int) -> Located:
@@ -636,22 +643,18 @@ class CoupledEngine:
             self.timings["spring_spread"] += time.perf_counter() - t0
         return loads
 
-    def _correct_block(self, state: CoupledState, blk: _Block, u: np.ndarray, loc: Located) -> None:
+    def _correct_block(self, state: CoupledState, blk: _Block, uT: np.ndarray, loc: Located) -> None:
         """Item 7: the trapezoidal corrector of the block from its start-of-step state with the
-        velocities of ``u`` at the located iterate ``loc`` and the block's own noise."""
-        m = blk.b - blk.a
-        V1, vbar1 = self._velocities_block(u, loc, m)
+        velocities of ``uT`` (n_u, 3) at the located iterate ``loc`` and the block's own noise."""
         t0 = time.perf_counter()
+        m = blk.b - blk.a
         rc0, Q0 = state.rc[blk.a:blk.b], state.Q[blk.a:blk.b]
-        Qn = np.empty((m, 3))
-        if self.params.model == "fene":
-            Qn[:] = Q0
-            KD.fene_corrector(Qn, blk.V0, V1, self.dtau, self.b, blk.xi, self.sqrt_dtau)
-        else:
-            KC.hookean_corrector(Q0, blk.V0, V1, self.dtau, blk.xi, self.sqrt_dtau, Qn)
-        KC.centre_corrector(rc0, blk.vbar0, vbar1, self.dt, blk.xi, self.sc, blk.rc)
-        blk.Q = Qn
-        self.timings["integrate"] += time.perf_counter() - t0
+        Qn, rcn = np.empty((m, 3)), np.empty((m, 3))
+        KC.correct(loc.cells, loc.bary, self.edofs, uT, rc0, Q0, blk.V0, blk.vbar0, blk.a, self.key[0],
+                   self.key[1], state.step, self.rel_scale, self.drift, self.dt, self.dtau, self.b,
+                   self.params.model == "fene", self.sc, rcn, Qn)
+        blk.rc, blk.Q = rcn, Qn
+        self.timings["evaluate_integrate"] += time.perf_counter() - t0
 
     def _finish_block(self, state: CoupledState, blk: _Block) -> None:
         """Items 8–9 for the block: state checks, boundaries, FENE clip, the new state written;
@@ -665,14 +668,12 @@ class CoupledEngine:
         beads = np.empty((2 * (b - a), 3))
         KC.beads_from(blk.rc, blk.Q, self.s, beads)
         beads = self.setup.boundary(beads)
-        rcn, Qn = np.empty((b - a, 3)), np.empty((b - a, 3))
-        KC.from_beads(beads, self.s, self.setup.xmin, self.period or 0.0, rcn, Qn)
+        KC.from_beads(beads, self.s, self.setup.xmin, self.period or 0.0, state.rc[a:b], state.Q[a:b])
         if self.params.model == "fene":
-            self.diagnostics["fene_clips"] += int(KC.clip_fene(Qn, self.b, 1.0 - 1e-9))
-        state.rc[a:b], state.Q[a:b] = rcn, Qn
-        if self.params.control_variate:
-            self._equilibrium_advance_block(state, blk.xi, a, b, blk.theta0)
+            self.diagnostics["fene_clips"] += int(KC.clip_fene(state.Q[a:b], self.b, 1.0 - 1e-9))
         self.timings["boundary"] += time.perf_counter() - t0
+        if self.params.control_variate:
+            self._equilibrium_advance_block(state, state.step, a, b, blk.theta0)
 
     def _finish_step(self, state: CoupledState, rng: np.random.Generator, obs: dict,
                      cells: np.ndarray) -> dict:
