@@ -489,3 +489,15 @@ def test_runaway_observables_stop_the_run():
     msg = runaway({"U": 2.7e8, "torque": 12.4}, newt)
     assert msg is not None and msg.startswith("runaway U")
     assert runaway({"drag": 1e9}, newt) is None  # no drag reference in a helix run
+
+
+@pytest.mark.parametrize("model", ["hookean", "fene"])
+def test_fused_spring_spread_equals_spreading_the_forces(helix, model):
+    # the step's fused spread (forces computed while gathering) must give the bits of spread(point_forces)
+    p = _params(model=model, b=40.0 if model == "fene" else None, dumbbells=3001)
+    eng = CoupledEngine(helix, p)
+    st = eng.initial_state(np.random.default_rng(0))
+    loc = eng.locate(st.rc, st.Q)
+    ref = helix.evaluator.spread(eng.point_forces(st.Q), located=loc, n_dofs=eng.n_u)
+    assert np.array_equal(helix.evaluator.spread_spring_loads(st.Q, eng.c, eng.b, loc), ref)
+    assert np.abs(ref).sum() > 0

@@ -426,3 +426,22 @@ def test_rejects_bad_input(tet):
         ev.evaluate(np.zeros(7), Located(np.zeros(1, dtype=np.int64), np.zeros((1, 4))))
     with pytest.raises(ValueError):
         bounce_helix(np.zeros((1, 3)), r_f=2.0)
+
+
+def test_fused_helix_boundary_equals_prefilter_bounce_and_reflection():
+    # the coupled step's one-pass boundary must give the bits of the three separate steps
+    from fem_flag.cases.helix import helix_candidates
+    from fem_flag.fem.points import helix_boundary
+
+    phi = 0.27 * np.pi
+    alpha, R, rf = np.cos(phi), np.sin(phi), 0.2
+    rng = np.random.default_rng(1)
+    x = rng.uniform([-1.0, -3.5, -3.5], [4.0, 3.5, 3.5], (200_000, 3))
+    x[:100_000, 1:] *= 0.3  # half of them near the tube
+    ref = x.copy()
+    c = helix_candidates(ref, R, rf, alpha)
+    ref[c], _ = bounce_helix(ref[c], rf, alpha, R)
+    ref = reflect_lateral(ref, (-3.0, -3.0), (3.0, 3.0))
+    new = helix_boundary(x, rf, alpha, R, (-3.0, -3.0), (3.0, 3.0))
+    assert np.array_equal(ref, new)
+    assert (ref != x).any(axis=1).sum() > 1000  # both bounces and reflections happened

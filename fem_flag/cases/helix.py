@@ -31,7 +31,7 @@ from fem_flag.fem.observables import (
     boundary_mean,
     boundary_weights,
 )
-from fem_flag.fem.points import bounce_helix, reflect_lateral
+from fem_flag.fem.points import bounce_helix, helix_boundary
 from fem_flag.fem.solvers import make_solver
 from fem_flag.mesh import helix_mesh
 from fem_flag.polymer.engine import CoupledSetup
@@ -128,12 +128,8 @@ class HelixCase(Case):
         (xlo, _), (ylo, yhi), (zlo, zhi) = bm.bounds
         observe, cv_observe = body_observers(problem, uB, "torque", 1, lambda u: {"U": float(-(a_lat @ u[0]))})
 
-        def boundary(beads):
-            out = np.array(beads, dtype=np.float64, copy=True)
-            cand = helix_candidates(out, R, rf, alpha)
-            if cand.size:
-                out[cand], _ = bounce_helix(out[cand], rf, alpha, R)
-            return reflect_lateral(out, (ylo, zlo), (yhi, zhi))
+        def boundary(beads):  # = bounce the helix_candidates, then reflect_lateral (one fused pass)
+            return helix_boundary(beads, rf, alpha, R, (ylo, zlo), (yhi, zhi))
 
         sample = cylinder_sampler(xlo, Lx, region_radius, lambda x: bounce_helix(x, rf, alpha, R)[1], 1.2)
         t0 = time.perf_counter()

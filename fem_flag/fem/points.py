@@ -50,6 +50,7 @@ __all__ = [
     "reflect_lateral",
     "bounce_spheroid",
     "bounce_helix",
+    "helix_boundary",
 ]
 
 
@@ -269,6 +270,24 @@ class PointEvaluator:
                         self.ncells, out)
         return out if vector else out[0]
 
+    def spread_spring_loads(self, Q: np.ndarray, c: float, b: float, located: Located) -> np.ndarray:
+        """P2 load (3, N) of dumbbell springs: +c F(Q_i) at point i and −c F(Q_i) at point m + i of
+        ``located`` (2m points), F = Q/(1 − |Q|²/b) (b = inf: Hookean).  Equals :meth:`spread` of
+        those forces bit for bit, without forming them (:func:`fem_flag.kernels.coupled.spread_spring_loads`)."""
+        from fem_flag.kernels.coupled import spread_spring_loads
+
+        Q = np.ascontiguousarray(Q, dtype=np.float64)
+        if len(located) != 2 * Q.shape[0]:
+            raise ValueError(f"{len(located)} located points for {Q.shape[0]} dumbbells")
+        if np.any(located.cells < 0):
+            raise ValueError(f"{np.count_nonzero(located.cells < 0)} points are outside the mesh")
+        _, N, _ = self._kind("P2")
+        d_off, d_cell, d_loc = self._dof_to_cells("P2")
+        out = np.empty((3, N))
+        spread_spring_loads(located.cells, located.bary, Q, float(c), float(b), d_off, d_cell, d_loc,
+                            self.ncells, out)
+        return out
+
     def interpolation_matrix(self, located: Located, basis_kind: str = "P2") -> sp.csr_matrix:
         """Sparse (n, N) matrix P with (P u)_i = u(x_i); rows of outside points are empty."""
         edofs, N, degree = self._kind(basis_kind)
@@ -346,3 +365,23 @@ def bounce_helix(points, r_f: float, alpha: float | None = None, R: float | None
     hit = np.empty(x.shape[0], dtype=np.bool_)
     K.bounce_helix(x, alpha, R, float(r_f), out, hit)
     return out, hit
+
+
+def helix_boundary(points, r_f: float, alpha: float, R: float, lo, hi, out=None) -> np.ndarray:
+    """Bounce-back from the helical tube (:func:`bounce_helix`), then the mirror at the lateral faces
+    lo ≤ (y, z) ≤ hi (:func:`reflect_lateral`), in one numba pass; only points that can lie within
+    r_f of the centreline go through the closest-point search (|ρ − R| < r_f and
+    |θ − x/α| < r_f/α + φ_max mod 2π, with sin(φ_max/2) = r_f/(2 sqrt((R − r_f) R)): an exact
+    superset, so the result equals bouncing every point).  ``out`` may be ``points`` (in place)."""
+    if not (0 < r_f < R and alpha > 0):
+        raise ValueError(f"helix_boundary needs 0 < r_f < R and alpha > 0 (r_f={r_f}, R={R}, alpha={alpha})")
+    x = _as_points(points, 3)
+    out = np.empty_like(x) if out is None else out
+    phi_max = 2 * np.arcsin(min(1.0, r_f / (2 * np.sqrt(max(R - r_f, 1e-300) * R))))
+    width = r_f / alpha + phi_max + 1e-9
+    lo = np.asarray(lo, dtype=np.float64)
+    hi = np.asarray(hi, dtype=np.float64)
+    if lo.shape != (2,) or hi.shape != (2,) or np.any(hi <= lo):
+        raise ValueError("helix_boundary needs lo, hi of (y, z) with hi > lo")
+    K.helix_boundary(x, float(alpha), float(R), float(r_f), float(width), lo, hi, out)
+    return out

@@ -14,7 +14,7 @@ import numpy as np
 
 from fem_flag.kernels.dumbbells import _ball_scale, fene_corrector_length, spring_factor
 from fem_flag.kernels.philox import STREAM_STEP, gauss_pair
-from fem_flag.kernels.points import _phi
+from fem_flag.kernels.points import _gather_rows, _phi, _spread_sorted, sort_by_cell
 
 _PAR = dict(parallel=True, fastmath=False, cache=True)
 
@@ -305,3 +305,42 @@ def azimuths(rc, out):
     """out[i] = atan2(z_i, y_i) of the mid-points (the twins' rotation reference)."""
     for i in numba.prange(rc.shape[0]):
         out[i] = np.arctan2(rc[i, 2], rc[i, 1])
+
+
+@numba.njit(cache=True, parallel=True)
+def _gather_spring_loads(perm, Q, c, b, out):
+    """out[k] = the point force of sorted point perm[k]: +c F(Q[i]) at bead 1 (perm < m), −c F(Q[i])
+    at bead 2 (perm = m + i); F = f Q with f of :func:`~fem_flag.kernels.dumbbells.spring_factor`
+    (the arithmetic of ``spring_forces`` followed by :func:`bead_loads`)."""
+    m = Q.shape[0]
+    for k in numba.prange(perm.shape[0]):
+        p = perm[k]
+        i = p if p < m else p - m
+        q0 = Q[i, 0]
+        q1 = Q[i, 1]
+        q2 = Q[i, 2]
+        f = spring_factor(q0 * q0 + q1 * q1 + q2 * q2, b)
+        F0 = f * q0
+        F1 = f * q1
+        F2 = f * q2
+        if p < m:
+            out[k, 0] = c * F0
+            out[k, 1] = c * F1
+            out[k, 2] = c * F2
+        else:
+            out[k, 0] = -c * F0
+            out[k, 1] = -c * F1
+            out[k, 2] = -c * F2
+
+
+def spread_spring_loads(cells, bary, Q, c, b, d_off, d_cell, d_loc, ncells, out):
+    """P2 load (3, n_dofs) → ``out`` of the weighted spring forces of m dumbbells at their located
+    beads (``cells``/``bary`` (2m,): bead 1 of all, then bead 2): the deterministic gather of
+    :func:`fem_flag.kernels.points.spread_gather` with the forces computed while gathering (no
+    force arrays; the same bits as spreading ``bead_loads`` of ``spring_forces``)."""
+    cell_off, perm = sort_by_cell(cells, ncells)
+    bary_s = np.empty((perm.shape[0], bary.shape[1]))
+    f_s = np.empty((perm.shape[0], 3))
+    _gather_rows(perm, bary, bary_s)
+    _gather_spring_loads(perm, Q, c, b, f_s)
+    _spread_sorted(cell_off, bary_s, f_s, d_off, d_cell, d_loc, 2, out)

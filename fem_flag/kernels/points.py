@@ -457,6 +457,24 @@ def minimum_image_x(q, period, out):
             out[i, k] = q[i, k]
 
 
+@njit(cache=True, inline="always")
+def _reflect_coord(x, lo, hi):
+    """x mirrored back into [lo, hi] (see :func:`reflect_box`)."""
+    width = hi - lo
+    if x > hi + 2.0 * width or x < lo - 2.0 * width:
+        # far outside: fold with period 2*width first (triangle wave), then mirror
+        r = (x - lo) - 2.0 * width * np.floor((x - lo) / (2.0 * width))
+        x = lo + r
+    for _ in range(8):
+        if x > hi:
+            x = 2.0 * hi - x
+        elif x < lo:
+            x = 2.0 * lo - x
+        else:
+            break
+    return x
+
+
 @njit(cache=True, parallel=True)
 def reflect_box(points, axes, lo, hi, out):
     """Mirror points back into lo[m] <= x[axes[m]] <= hi[m]:  x > hi -> 2 hi - x, x < lo -> 2 lo - x.
@@ -469,20 +487,7 @@ def reflect_box(points, axes, lo, hi, out):
             out[i, k] = points[i, k]
         for m in range(axes.shape[0]):
             a = axes[m]
-            x = out[i, a]
-            width = hi[m] - lo[m]
-            if x > hi[m] + 2.0 * width or x < lo[m] - 2.0 * width:
-                # far outside: fold with period 2*width first (triangle wave), then mirror
-                r = (x - lo[m]) - 2.0 * width * np.floor((x - lo[m]) / (2.0 * width))
-                x = lo[m] + r
-            for _ in range(8):
-                if x > hi[m]:
-                    x = 2.0 * hi[m] - x
-                elif x < lo[m]:
-                    x = 2.0 * lo[m] - x
-                else:
-                    break
-            out[i, a] = x
+            out[i, a] = _reflect_coord(out[i, a], lo[m], hi[m])
 
 
 # --------------------------------------------------------------------------------------------
@@ -646,30 +651,52 @@ def bounce_helix(points, alpha, R, r_f, out, hit):
     # |alpha s - x| <= dist < r_f for any centreline point closer than r_f: search that window
     halfwidth = 1.05 * r_f / alpha
     for i in prange(n):
-        x = points[i, 0]
-        y = points[i, 1]
-        z = points[i, 2]
+        x, y, z, h = _bounce_helix_point(points[i, 0], points[i, 1], points[i, 2], alpha, R, r_f, halfwidth)
         out[i, 0] = x
         out[i, 1] = y
         out[i, 2] = z
-        hit[i] = False
-        s, d2 = helix_closest(x, y, z, alpha, R, halfwidth)
-        if d2 >= r_f * r_f:
-            continue
-        hit[i] = True
-        dist = np.sqrt(d2)
-        cx = alpha * s
-        cy = R * np.cos(s)
-        cz = R * np.sin(s)
-        if dist > 0.0:
-            nx = (x - cx) / dist
-            ny = (y - cy) / dist
-            nz = (z - cz) / dist
-        else:
-            nx = 0.0
-            ny = np.cos(s)
-            nz = np.sin(s)
-        step = 2.0 * (r_f - dist)
-        out[i, 0] = x + step * nx
-        out[i, 1] = y + step * ny
-        out[i, 2] = z + step * nz
+        hit[i] = h
+
+
+@njit(cache=True, inline="always")
+def _bounce_helix_point(x, y, z, alpha, R, r_f, halfwidth):
+    """One point of :func:`bounce_helix`: the bounced point and whether it was inside the tube."""
+    s, d2 = helix_closest(x, y, z, alpha, R, halfwidth)
+    if d2 >= r_f * r_f:
+        return x, y, z, False
+    dist = np.sqrt(d2)
+    cx = alpha * s
+    cy = R * np.cos(s)
+    cz = R * np.sin(s)
+    if dist > 0.0:
+        nx = (x - cx) / dist
+        ny = (y - cy) / dist
+        nz = (z - cz) / dist
+    else:
+        nx = 0.0
+        ny = np.cos(s)
+        nz = np.sin(s)
+    step = 2.0 * (r_f - dist)
+    return x + step * nx, y + step * ny, z + step * nz, True
+
+
+@njit(cache=True, parallel=True)
+def helix_boundary(points, alpha, R, r_f, width, lo, hi, out):
+    """Bounce-back from the helical tube (:func:`bounce_helix`) of the points that can be within r_f
+    of the centreline — |ρ − R| < r_f and |θ − x/α| < ``width`` (mod 2π), the exact prefilter of
+    ``fem_flag.cases.helix.helix_candidates`` — then the mirror into lo ≤ (y, z) ≤ hi
+    (:func:`reflect_box`), in one pass.  Equal to those three steps done one after the other."""
+    halfwidth = 1.05 * r_f / alpha
+    two_pi = 2.0 * np.pi
+    for i in prange(points.shape[0]):
+        x = points[i, 0]
+        y = points[i, 1]
+        z = points[i, 2]
+        if abs(np.hypot(y, z) - R) < r_f:
+            th = np.arctan2(z, y) - x / alpha
+            d = abs((th + np.pi) % two_pi - np.pi)
+            if d < width:
+                x, y, z, _ = _bounce_helix_point(x, y, z, alpha, R, r_f, halfwidth)
+        out[i, 0] = x
+        out[i, 1] = _reflect_coord(y, lo[0], hi[0])
+        out[i, 2] = _reflect_coord(z, lo[1], hi[1])

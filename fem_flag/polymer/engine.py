@@ -520,8 +520,7 @@ class CoupledEngine:
             _, loc = self._locate_block(rc, Q, cells, a, b, step, what)
             cells[a:b], cells[n + a:n + b] = loc.cells[: b - a], loc.cells[b - a:]
             t1 = time.perf_counter()
-            load += self.setup.evaluator.spread(self.point_forces(Q[a:b]), located=loc, n_dofs=self.n_u,
-                                                basis_kind="P2")
+            load += self.setup.evaluator.spread_spring_loads(Q[a:b], self.c, self.b, loc)
             t2 = time.perf_counter()
             self.timings["locate"] += t1 - t0
             self.timings["spring_spread"] += t2 - t1
@@ -638,8 +637,7 @@ class CoupledEngine:
             blk.located = self._locate_iterate(blk, step)
             t0 = time.perf_counter()
             Q = blk.Q if self.params.model == "hookean" else _ball(blk.Q, self.b)
-            loads[blk.g] += self.setup.evaluator.spread(self.point_forces(Q), located=blk.located,
-                                                        n_dofs=self.n_u, basis_kind="P2")
+            loads[blk.g] += self.setup.evaluator.spread_spring_loads(Q, self.c, self.b, blk.located)
             self.timings["spring_spread"] += time.perf_counter() - t0
         return loads
 
