@@ -13,6 +13,13 @@ torque uses the Newtonian core's summation order in 3-D, and the lagged-LU back-
 stress operator now runs on one MKL thread (its threaded solve differed between calls by ~1e-13,
 which made resumed runs differ from uninterrupted ones).  1e-12 bounds that with a margin of
 twenty.
+
+The three seeded dumbbell cases (helix-hookean, helix-fene, spheroid-hookean) were re-recorded when
+the step noise became the counter-based per-dumbbell stream (``fem_flag.kernels.philox``): a
+different random stream of the same law, so their numbers moved by their statistical error only —
+checked with ``regression/seed_spread.py`` (six more seeds each, old and new code): every
+re-recorded observable is within 0.9 seed-to-seed standard deviations of the old one (README,
+Performance).  The other cases were not re-recorded and still pass at their tolerances.
 """
 
 from __future__ import annotations

@@ -32,7 +32,7 @@ import math
 import numba
 import numpy as np
 
-__all__ = ["philox4x32", "gauss_pair", "seed_key", "normals"]
+__all__ = ["STREAM_STEP", "gauss_pair", "normals", "philox4x32", "seed_key"]
 
 _M0 = np.uint64(0xD2511F53)
 _M1 = np.uint64(0xCD9E8D57)

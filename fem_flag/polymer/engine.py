@@ -419,8 +419,14 @@ class CoupledEngine:
         pr, st = self.setup.problem, self.setup
         wv = st.wall_velocity if with_body else None
         bv = st.body_velocity if with_body else None
-        rhs = np.column_stack([pr.rhs(body_velocity=bv, load=L, wall_velocity=wv) for L in loads])
+        rhs = None
+        for j, L in enumerate(loads):  # Fortran order: the solver reads the columns without a copy
+            col = pr.rhs(body_velocity=bv, load=L, wall_velocity=wv)
+            if rhs is None:
+                rhs = np.empty((col.size, len(loads)), order="F")
+            rhs[:, j] = col
         x = solve_many(st.solver, rhs)
+        del rhs
         out = [pr.expand(x[:, j], wall_velocity=wv) for j in range(len(loads))]
         self.timings["solve"] += time.perf_counter() - t0
         return out
@@ -451,11 +457,9 @@ class CoupledEngine:
 
     # --- control variate (module doc) ----------------------------------------------------------
     def _equilibrium_load(self, state: CoupledState) -> np.ndarray:
-        """The spread loads of the equilibrium twins (never applied to the flow)."""
-        t0 = time.perf_counter()
-        load = self._blocked_load(state.rc_eq, state.Q_eq, state.cells_eq, state.step, "equilibrium-twin beads")
-        self.timings["control_variate"] += time.perf_counter() - t0
-        return load
+        """The spread loads of the equilibrium twins (never applied to the flow; timed as locate and
+        spring_spread)."""
+        return self._blocked_load(state.rc_eq, state.Q_eq, state.cells_eq, state.step, "equilibrium-twin beads")
 
     def _equilibrium_observe(self, load: np.ndarray, flow: tuple[np.ndarray, np.ndarray]) -> dict:
         """Observables ``<key>_eq`` of the twins' load alone and its flow (no body or wall velocity)."""
