@@ -57,6 +57,7 @@ for N in sizes:
     st = eng.initial_state(rng)
     eng.step(st, rng)  # warm-up: JIT, first cold locate
     parts, fulls = [], []
+    start = dict(eng.timings)
     for _ in range(3):
         before = dict(eng.timings)
         t0 = time.perf_counter()
@@ -65,6 +66,7 @@ for N in sizes:
         solve = (eng.timings["solve"] - before["solve"]) + (eng.timings["observe"] - before["observe"])
         parts.append(full - solve)
         fulls.append(full)
+    phases = {k: (v - start[k]) / 3 for k, v in eng.timings.items()}
     state_bytes = sum(a.nbytes for a in (st.rc, st.Q, st.cells, st.rc_eq, st.Q_eq, st.cells_eq) if a is not None)
     tracemalloc.start()
     tracemalloc.reset_peak()
@@ -75,7 +77,7 @@ for N in sizes:
     tp = float(np.median(parts))
     rows.append({"N": int(N), "particle_step_s": tp, "bead_steps_per_s": 2 * N / tp,
                  "bytes_per_dumbbell": (state_bytes + peak) / N, "state_bytes_per_dumbbell": state_bytes / N,
-                 "full_step_s": float(np.median(fulls))})
+                 "full_step_s": float(np.median(fulls)), "phases": phases})
     del eng, st
 print("@@" + json.dumps({"fem_flag": fem_flag.__file__, "rows": rows}))
 """
@@ -142,11 +144,16 @@ def main():
     for name in versions:
         for i, N in enumerate(sizes):
             rows = [rr[i] for rr in runs[name]]
-            m = {k: float(np.median([x[k] for x in rows])) for k in rows[0] if k != "N"}
+            m = {k: float(np.median([x[k] for x in rows])) for k in rows[0] if k not in ("N", "phases")}
+            m["phases"] = {k: float(np.median([x["phases"][k] for x in rows])) for k in rows[0]["phases"]}
             med[name, N] = m
             print(f"{name:>5} {N:>8.0e} {m['particle_step_s']:>18.3f} {m['bead_steps_per_s']:>13.3e} "
                   f"{m['bead_steps_per_s'] / limit:>9.1%} {m['bytes_per_dumbbell']:>11.0f} "
                   f"{m['state_bytes_per_dumbbell']:>8.0f} {m['full_step_s']:>14.3f}")
+    print("phases [s per step] (the older code timed the load pass's locate inside spring_spread and drew "
+          "the noise outside any timer):")
+    for (name, N), m in med.items():
+        print(f"  {name} {N:.0e}: " + ", ".join(f"{k} {v:.3f}" for k, v in m["phases"].items()))
     if a.old:
         for N in sizes:
             n, o = med["new", N], med["old", N]

@@ -52,8 +52,8 @@ def test_moments_of_a_few_million_draws():
     assert abs(z.var() - 1.0) < Z * np.sqrt(2.0 / n)
     assert abs(np.mean(z**3)) < Z * np.sqrt(15.0 / n)
     assert abs(np.mean(z**4) - 3.0) < Z * np.sqrt(96.0 / n)
-    # the 53-bit uniforms keep every draw finite and below sqrt(2 ln 2^54) = 8.66 in radius
-    assert np.all(np.isfinite(z)) and np.abs(z).max() < 8.7
+    # the 53-bit uniforms keep every draw finite, below sqrt(-2 ln 2^-105) = 12.07 (module doc)
+    assert np.all(np.isfinite(z)) and np.abs(z).max() < 12.1
 
 
 def test_distribution_ks_and_chi_square():
@@ -85,7 +85,7 @@ def test_neighbouring_streams_are_uncorrelated():
     C = a.T @ a / N                          # the six components of one dumbbell
     off = C[~np.eye(6, dtype=bool)]
     assert np.all(np.abs(off) < lim), off
-    # squares too (a dependence that leaves r = 0: Box–Muller pairs share one radius), se sqrt(2)/sqrt(n)
+    # squares too (a dependence that leaves r = 0: the two normals of a polar Box–Muller pair share one radius), se sqrt(2)/sqrt(n)
     sq = (a**2 - 1.0) / np.sqrt(2.0)
     Cs = sq.T @ sq / N
     assert np.all(np.abs(Cs[~np.eye(6, dtype=bool)]) < lim)
