@@ -110,3 +110,20 @@ def test_bit_identical_for_any_thread_count():
     finally:
         numba.set_num_threads(old)
     assert np.array_equal(out[0], out[1])
+
+
+def test_the_fused_step_kernels_draw_the_counter_normals():
+    # the twins' kernel with Q = 0, no rotation and dτ = 1/4 returns √dτ ξ_Q = ξ_Q/2 exactly: its noise
+    # is normals() of the same (seed, dumbbell first + i, step), whichever kernel computes it
+    from fem_flag.kernels import coupled as KC
+
+    m, first, step = 1000, 100, 7
+    k0, k1 = P.seed_key(5)
+    ref = np.empty((m, 6))
+    P.normals(k0, k1, step, P.STREAM_STEP, first, ref)
+    rc = np.zeros((m, 3))
+    rc[:, 1] = 1.0  # azimuth 0, equal to theta_main: no rotation
+    rco, Qo = np.empty((m, 3)), np.empty((m, 3))
+    KC.twin_advance(rc, np.zeros((m, 3)), np.zeros(m), first, k0, k1, step, 0.25, np.inf, 1, 1.0, rco, Qo)
+    assert np.array_equal(Qo, 0.5 * ref[:, :3])
+    assert np.allclose(rco - rc, ref[:, 3:], rtol=0, atol=1e-15)  # rc + ξ_c, rounded once

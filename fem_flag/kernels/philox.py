@@ -27,6 +27,11 @@ sqrt(−2 ln s_min) ≈ 12.1 (s ≥ 2⁻¹⁰⁵ at 53 bits), and the pair is ex
 
 Every kernel here writes each output row from its own counter only, so results are bit-identical
 for any numba thread count.
+
+Caching caveat: numba's on-disk cache (``cache=True``) of a kernel in another module that inlines
+:func:`gauss_pair` (``fem_flag.kernels.coupled``) is keyed by that module's source only; after an
+edit of this module, delete that module's ``__pycache__/*.nbi|nbc`` files (else the old transform
+is still used there; ``tests/test_philox.py`` checks that the fused kernels draw these normals).
 """
 
 from __future__ import annotations
