@@ -153,8 +153,8 @@ import numpy as np
 
 from fem_flag.errors import PolymerBlowUp
 from fem_flag.fem.points import Located, PointEvaluator
-from fem_flag.kernels import coupled as KC
 from fem_flag.fem.solvers import solve_many
+from fem_flag.kernels import coupled as KC
 from fem_flag.kernels import dumbbells as KD
 from fem_flag.kernels.philox import seed_key
 from fem_flag.polymer.dumbbells import paper_initial
