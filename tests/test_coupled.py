@@ -211,7 +211,11 @@ def test_blow_up_has_a_named_reason_and_keeps_the_checkpoint(helix, tmp_path):
     assert read_checkpoint(ck)["step"] == e.value.step  # last good state, written before the failure
 
 
-def test_independent_of_numba_thread_count(helix):
+@pytest.mark.parametrize("kw", [dict(model="fene", b=40.0, iterations=2),
+                                dict(model="hookean", control_variate=True, dumbbells=2001)])
+def test_independent_of_numba_thread_count(helix, kw):
+    # the step noise is drawn inside the kernels from per-dumbbell counters: 1 and 2 threads (and
+    # an odd ensemble, so the threads' chunks differ in size) must give the same bits
     if numba.config.NUMBA_NUM_THREADS < 2:
         pytest.skip("needs 2 numba threads")
     out = []
@@ -219,13 +223,13 @@ def test_independent_of_numba_thread_count(helix):
     try:
         for th in (1, 2):
             numba.set_num_threads(th)
-            out.append(simulate_coupled(params=_params(model="fene", b=40.0, iterations=2), progress=False,
-                                   setup=helix))
+            out.append(simulate_coupled(params=_params(**kw), progress=False, setup=helix))
     finally:
         numba.set_num_threads(old)
-    for k in ("rc", "Q", "cells"):
+    for k in ("rc", "Q", "cells") + (("rc_eq", "Q_eq") if kw.get("control_variate") else ()):
         assert np.array_equal(out[0].state[k], out[1].state[k]), k
-    assert np.array_equal(out[0].series["torque"], out[1].series["torque"])
+    for k in ("torque",) + (("torque_eq",) if kw.get("control_variate") else ()):
+        assert np.array_equal(out[0].series[k], out[1].series[k]), k
 
 
 def test_kramers_kirkwood_and_helical_bins():
@@ -485,3 +489,15 @@ def test_runaway_observables_stop_the_run():
     msg = runaway({"U": 2.7e8, "torque": 12.4}, newt)
     assert msg is not None and msg.startswith("runaway U")
     assert runaway({"drag": 1e9}, newt) is None  # no drag reference in a helix run
+
+
+@pytest.mark.parametrize("model", ["hookean", "fene"])
+def test_fused_spring_spread_equals_spreading_the_forces(helix, model):
+    # the step's fused spread (forces computed while gathering) must give the bits of spread(point_forces)
+    p = _params(model=model, b=40.0 if model == "fene" else None, dumbbells=3001)
+    eng = CoupledEngine(helix, p)
+    st = eng.initial_state(np.random.default_rng(0))
+    loc = eng.locate(st.rc, st.Q)
+    ref = helix.evaluator.spread(eng.point_forces(st.Q), located=loc, n_dofs=eng.n_u)
+    assert np.array_equal(helix.evaluator.spread_spring_loads(st.Q, eng.c, eng.b, loc), ref)
+    assert np.abs(ref).sum() > 0
