@@ -33,7 +33,7 @@ import logging
 import math
 
 from .analytic.rheology import fenep_shear_steady
-from .presets import TARGETS, variance
+from .presets import TARGETS, family_of, presets, variance
 from .scene import Scene, scene_from_dict
 
 logger = logging.getLogger(__name__)
@@ -46,6 +46,18 @@ BD_CONTINUUM_N_DIFF = 0.003  # largest measured |N/N0 (BD) − N/N0 (Oldroyd-B)|
 STRESS_FORM_DE = 0.5  # highest De at which the stress form held on the default helix
 _DUMBBELL_KEYS = ("Gd", "b", "dumbbells", "seed", "region_radius", "iterations", "control_variate",
                   "self_exclusion")
+
+
+def _concrete(d: dict, reasons: list) -> Scene:
+    """The chosen scene; an accuracy preset the chosen model has no measurement for is dropped
+    (the target still decided the model) and the reasons say so."""
+    level = (d.get("run") or {}).get("accuracy")
+    if level is not None:
+        fam = family_of(d)
+        if level not in presets().get(fam, {}):
+            d["run"] = {k: v for k, v in d["run"].items() if k != "accuracy"}
+            reasons.append(f"no measured {level!r} preset for {fam} scenes: the scene's own mesh and time settings")
+    return scene_from_dict(d)
 
 
 def _shear_rate(scene: Scene) -> float:
@@ -76,7 +88,7 @@ def choose(scene: Scene) -> tuple[Scene, dict]:
         d.pop("time", None)
         d["polymer"] = {"model": "none"}
         reasons.append("gamma = 0: the solvent alone (no polymer built)")
-        return scene_from_dict(d), {"model": "none", "reasons": reasons, "target": target}
+        return _concrete(d, reasons), {"model": "none", "reasons": reasons, "target": target}
     gd2de = (p.Gd or 0.0) ** 2 * p.De
     continuum_ok = (p.Gd is None or gd2de <= GD2DE_CONTINUUM) and p.De <= DE_CONTINUUM \
         and BD_CONTINUUM_N_DIFF <= target
@@ -91,7 +103,7 @@ def choose(scene: Scene) -> tuple[Scene, dict]:
                            f"Oldroyd-B measured to agree in N/N0 within {BD_CONTINUUM_N_DIFF:.1%} ≤ target")
         reasons.append(f"{'log' if log else 'stress'} form: De {'>' if log else '≤'} {STRESS_FORM_DE}, the stress "
                        "form's measured stability limit on the default helix")
-        return scene_from_dict(d), {"model": "oldroyd-b", "reasons": reasons, "target": target}
+        return _concrete(d, reasons), {"model": "oldroyd-b", "reasons": reasons, "target": target}
     if p.Gd is None:
         raise SceneError(f"polymer.model = 'auto': Gd²·De or De is above the range where Oldroyd-B was measured "
                          f"to agree with dumbbells within {target:.2g}; give polymer.Gd for a dumbbell run")
@@ -120,7 +132,7 @@ def choose(scene: Scene) -> tuple[Scene, dict]:
         pol["dumbbells"] = max(1000, n)
         reasons.append(f"{pol['dumbbells']} dumbbells: se(N/N0)² ≈ {c:.3g}/(N·T_w) with T_w = {t_w:g} for se ≤ target")
     d["polymer"] = {"model": model, **{k: v for k, v in pol.items() if k != "log_conformation"}}
-    return scene_from_dict(d), {"model": model, "reasons": reasons, "target": target}
+    return _concrete(d, reasons), {"model": model, "reasons": reasons, "target": target}
 
 
 def _variance_constant() -> float | None:

@@ -99,9 +99,17 @@ def bound(row: dict, table: dict, name: str) -> float | None:
     return e + ref["uncertainty"] / abs(ref["value"])
 
 
+def reliable(row: dict, family: str, name: str) -> bool:
+    """A dumbbell row's error is usable only when its standard error rests on ≥ 30 independent
+    samples (``unreliable`` lists the observables that do not; rows without the record are not
+    known to be reliable)."""
+    return family != "dumbbells" or ("unreliable" in row and name not in row["unreliable"])
+
+
 def choose(table: dict) -> dict:
     head = table["headline"][0]
-    ok = [r for r in table["rows"] if "failed" not in r and r["errors"].get(head) is not None]
+    ok = [r for r in table["rows"] if "failed" not in r and r["errors"].get(head) is not None
+          and reliable(r, table["family"], head)]
     out = {}
     for level, target in TARGETS.items():
         fits = [r for r in ok if bound(r, table, head) <= target]
@@ -139,8 +147,11 @@ def dumbbell_variance(table: dict) -> dict:
         n = r["settings"].get("polymer.dumbbells", table["scene"]["polymer"]["dumbbells"])
         t_w = 0.5 * r["settings"].get("time.t_end", table["scene"]["time"]["t_end"])
         cs.append(r["observables"]["N_over_N0_se"] ** 2 * n * t_w)
+    unreliable = [r["label"] for r in table["rows"] if "failed" not in r and not reliable(r, "dumbbells", "N_over_N0")]
     return {"C": max(cs), "values": cs, "measured_on": table["scene"]["name"],
-            "note": "the largest of the rows' C (a conservative ensemble size)"}
+            "note": "the largest of the rows' C (a conservative ensemble size)"
+                    + (f"; rows with fewer than 30 independent samples (their se, and so C, may be low): "
+                       f"{', '.join(unreliable)}" if unreliable else "")}
 
 
 # %% [markdown]

@@ -130,13 +130,13 @@ def test_auto_fine_target_or_large_gd_needs_dumbbells_sized_by_the_variance():
     s = _auto(De=1.0, Gd=0.0055, gamma=0.05).with_updates(run={"accuracy": "fine"})
     scene, why = choose(s)
     assert scene.polymer.model == "hookean", why  # the continuum agrees to 0.3 % only
-    big, why = choose(_auto(De=1.0, Gd=0.55, gamma=0.05))
-    assert big.polymer.model == "hookean" and big.polymer.dumbbells >= 1000
-    # a tighter target needs more dumbbells: N ∝ 1/target²
-    s2 = _auto(De=1.0, Gd=0.55, gamma=0.05).with_updates(run={"accuracy": "draft"})
-    small, _ = choose(s2)
-    if small.polymer.dumbbells > 1000:
-        assert big.polymer.dumbbells / small.polymer.dumbbells == pytest.approx((0.02 / 0.005) ** 2, rel=0.01)
+    # a short run (window T_w = 0.25) needs many dumbbells, and N ∝ 1/target²
+    short = {"time": {"dt": 0.02, "t_end": 0.5}}
+    std, _ = choose(_auto(De=1.0, Gd=0.55, gamma=0.05).with_updates(run={"accuracy": "standard"}, **short))
+    fine, _ = choose(_auto(De=1.0, Gd=0.55, gamma=0.05).with_updates(run={"accuracy": "fine"}, **short))
+    assert std.polymer.model == fine.polymer.model == "hookean"
+    assert std.polymer.dumbbells > 1000  # above the floor, so the ratio is the formula's
+    assert fine.polymer.dumbbells / std.polymer.dumbbells == pytest.approx((0.005 / 0.001) ** 2, rel=0.01)
 
 
 def test_auto_keeps_fene_only_where_its_extensibility_matters():

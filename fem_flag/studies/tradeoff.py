@@ -162,7 +162,8 @@ def _measure(scene_dict: dict, cache_dir) -> dict:
     res = run(scene, cache_dir=cache_dir)
     wall = time.perf_counter() - t0
     obs = flatten_observables(res.observables)
-    return {"observables": obs, "mesh": res.mesh_info, "timings": res.timings,
+    return {"observables": obs, "unreliable": list(res.observables.get("unreliable_errors") or []),
+            "mesh": res.mesh_info, "timings": res.timings,
             "wall_s": wall - res.timings.get("mesh", 0.0), "mesh_s": res.timings.get("mesh", 0.0),
             "peak_memory_bytes": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024}
 
