@@ -29,7 +29,7 @@ from fem_flag.studies.tradeoff import tradeoff_study, write_tradeoff
 
 ROOT = Path(__file__).resolve().parent
 scenes = ("spheroid-rotation", "helix-newtonian", "studies/scenes/helix-coarse-oldroyd.toml",
-          "studies/scenes/helix-coarse-hookean.toml")  # embedded names or TOML paths (from the repository root)
+          "studies/scenes/helix-coarse-hookean-t20.toml")  # embedded names or TOML paths (from the repository root)
 out_root = ROOT / "results" / "tradeoff"  # one folder per scene
 budget = None  # seconds of new runs per scene; None: all configurations
 only = None  # run one scene (its name) only
@@ -105,10 +105,12 @@ def check(tables: dict, p) -> None:
             assert t["reference"][head]["corrections"]["growth"]["correction"] < 0, name
         if t["family"] == "dumbbells" and p.full:
             rows = {r["label"]: r for r in t["rows"] if "failed" not in r}
-            n = load_scene(ROOT.parent / "studies/scenes/helix-coarse-hookean.toml").polymer.dumbbells
+            n = t["scene"]["polymer"]["dumbbells"]
             full = next(r for r in t["rows"] if r["knob"] == "h_body" and "failed" not in r
                         and math.isclose(r["settings"]["mesh.h_body"], t["scene"]["mesh"]["h_body"]))
             half = rows.get(f"dumbbells={n // 2}")
+            reliable = all("unreliable" in r and "N_over_N0" not in r["unreliable"] for r in (full, half or full))
+            assert reliable, f"{name}: N/N0's error bars rest on fewer than 30 independent samples: run longer"
             if half is not None:
                 ratio = half["observables"]["N_over_N0_se"] / full["observables"]["N_over_N0_se"]
                 assert 0.6 * math.sqrt(2) < ratio < 1.4 * math.sqrt(2), ratio
