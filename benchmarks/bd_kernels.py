@@ -25,11 +25,11 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
-import subprocess
 import sys
 import time
 from pathlib import Path
+
+import checkout  # benchmarks/checkout.py: the worker in a checkout's own process
 
 import numba
 import numpy as np
@@ -47,6 +47,7 @@ from fem_flag.cases import coupled_setup
 from fem_flag.polymer.engine import CoupledEngine
 from fem_flag.polymer.params import PolymerParams
 from fem_flag.scene import load_scene
+
 setup = coupled_setup(load_scene("helix-newtonian"))
 rows = []
 for N in sizes:
@@ -104,15 +105,7 @@ def stream_bandwidth(threads: int, n: int = 10_000_000, reps: int = 10) -> float
 
 def run_worker(root: Path, sizes, threads: int, iterations: int, cv: bool) -> dict:
     """The worker in a fresh process importing the fem_flag of checkout ``root``."""
-    env = dict(os.environ, PYTHONPATH=str(root))
-    done = subprocess.run([sys.executable, "-c", WORKER, json.dumps(sizes), str(threads), str(iterations),
-                           "1" if cv else "0"], cwd=root, capture_output=True, text=True, env=env)
-    if done.returncode:
-        raise RuntimeError(f"worker in {root} failed:\n{done.stderr[-3000:]}")
-    out = json.loads([ln for ln in done.stdout.splitlines() if ln.startswith("@@")][-1][2:])
-    if not out["fem_flag"].startswith(str(root)):
-        raise RuntimeError(f"worker imported {out['fem_flag']}, not the checkout {root}")
-    return out
+    return checkout.run_worker(root, WORKER, json.dumps(sizes), str(threads), str(iterations), "1" if cv else "0")
 
 
 def main():

@@ -25,11 +25,10 @@ less all of them (negative when phases are counted twice).
 from __future__ import annotations
 
 import argparse
-import json
-import os
-import subprocess
 import sys
 from pathlib import Path
+
+import checkout  # benchmarks/checkout.py: the worker in a checkout's own process
 
 import numpy as np
 
@@ -45,6 +44,7 @@ from fem_flag.cases import coupled_setup
 from fem_flag.polymer.engine import CoupledEngine
 from fem_flag.polymer.params import PolymerParams
 from fem_flag.scene import load_scene, scene_from_dict
+
 if mesh == "coarse":
     scene = scene_from_dict({"geometry": {"kind": "helix", "filament_radius": 0.2, "lateral_size": 6.0},
                              "mesh": {"h_body": 0.1, "h_far": 1.0}})
@@ -88,15 +88,7 @@ ORDER = ["locate", "evaluate", "evaluate_integrate", "integrate", "noise", "spri
 
 
 def run_worker(root: Path, mesh: str, n: float, steps: int, threads: int) -> dict:
-    env = dict(os.environ, PYTHONPATH=str(root))
-    done = subprocess.run([sys.executable, "-c", WORKER, mesh, str(n), str(steps), str(threads)], cwd=root,
-                          capture_output=True, text=True, env=env)
-    if done.returncode:
-        raise RuntimeError(f"worker in {root} failed:\n{done.stderr[-3000:]}")
-    out = json.loads([ln for ln in done.stdout.splitlines() if ln.startswith("@@")][-1][2:])
-    if not out["fem_flag"].startswith(str(root)):
-        raise RuntimeError(f"worker imported {out['fem_flag']}, not the checkout {root}")
-    return out
+    return checkout.run_worker(root, WORKER, mesh, str(n), str(steps), str(threads))
 
 
 def main():

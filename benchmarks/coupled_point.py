@@ -17,12 +17,11 @@ machine makes the wall times of each contended; their ratio is printed).
 from __future__ import annotations
 
 import argparse
-import json
-import os
-import subprocess
 import sys
 import time
 from pathlib import Path
+
+import checkout  # benchmarks/checkout.py: the worker in a checkout's own process
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -36,6 +35,7 @@ import fem_flag
 from fem_flag import run
 from fem_flag.scene import load_scene, scene_from_dict
 from fem_flag.stats import quasi_steady
+
 poly = {"model": "hookean", "De": 1.0, "Gd": 0.55, "gamma": 0.05, "dumbbells": int(N), "seed": 1,
         "control_variate": True}
 if mesh == "coarse":
@@ -55,15 +55,7 @@ print("@@" + json.dumps({"fem_flag": fem_flag.__file__, "wall": wall,
 
 
 def run_worker(root: Path, a) -> dict:
-    env = dict(os.environ, PYTHONPATH=str(root))
-    done = subprocess.run([sys.executable, "-c", WORKER, str(a.dumbbells), str(a.dt), str(a.t_end), str(a.threads),
-                           a.mesh], cwd=root, capture_output=True, text=True, env=env)
-    if done.returncode:
-        raise RuntimeError(f"worker in {root} failed:\n{done.stderr[-3000:]}")
-    out = json.loads([ln for ln in done.stdout.splitlines() if ln.startswith("@@")][-1][2:])
-    if not out["fem_flag"].startswith(str(root)):
-        raise RuntimeError(f"worker imported {out['fem_flag']}, not the checkout {root}")
-    return out
+    return checkout.run_worker(root, WORKER, str(a.dumbbells), str(a.dt), str(a.t_end), str(a.threads), a.mesh)
 
 
 def main():
