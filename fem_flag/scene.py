@@ -35,7 +35,7 @@ Stable keys (more may be added, unknown keys are errors)::
     penalty = 1e-7                     # ε of the body penalty term, in [1e-12, 1)
     solver = "auto" | "direct" | "schur-cg" | "minres"
     [polymer]
-    model = "none" | "hookean" | "fene"
+    model = "none" | "oldroyd-b" | "hookean" | "fene" | "auto"   # auto: fem_flag.auto picks
     De = 1.0                           # λ_H ω          (dumbbell models)
     Gd = 0.55                          # sqrt(<Q²>_0) k
     gamma = 0.05                       # η_p / η_s
@@ -45,6 +45,8 @@ Stable keys (more may be added, unknown keys are errors)::
     [time]                             # polymer scenes only
     dt = 0.01                          # 1/ω
     t_end = 10.0
+    [run]
+    accuracy = "draft" | "standard" | "fine"   # measured presets (fem_flag.presets); the scene's keys win
 """
 
 from __future__ import annotations
