@@ -44,8 +44,6 @@ GD2DE_CONTINUUM = 3e-5  # largest Gd²·De where dumbbells and Oldroyd-B were me
 DE_CONTINUUM = 1.0  # ... up to this De (they part from De = 1.5)
 BD_CONTINUUM_N_DIFF = 0.003  # largest measured |N/N0 (BD) − N/N0 (Oldroyd-B)| there
 STRESS_FORM_DE = 0.5  # highest De at which the stress form held on the default helix
-_DUMBBELL_KEYS = ("Gd", "b", "dumbbells", "seed", "region_radius", "iterations", "control_variate",
-                  "self_exclusion")
 
 
 def _concrete(d: dict, reasons: list) -> Scene:

@@ -30,6 +30,7 @@ from __future__ import annotations
 import json
 import logging
 import math
+from functools import lru_cache
 from dataclasses import asdict, dataclass, field
 from importlib import resources
 
@@ -46,8 +47,9 @@ __all__ = ["Plan", "plan", "size_integral", "format_plan", "fits"]
 _SAMPLES = 200_000  # Monte-Carlo points beyond the shell: I to ~1 % (its scatter is printed by the fit)
 
 
+@lru_cache(maxsize=1)
 def fits() -> dict:
-    """The fitted constants (``fem_flag/data/plan_fits.json``)."""
+    """The fitted constants (``fem_flag/data/plan_fits.json``), read once per process."""
     return json.loads((resources.files("fem_flag.data") / "plan_fits.json").read_text())
 
 

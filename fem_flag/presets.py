@@ -25,6 +25,7 @@ A preset fills only the keys a scene does not set: explicit keys win.
 from __future__ import annotations
 
 import json
+import math
 from functools import lru_cache
 from importlib import resources
 
@@ -53,8 +54,6 @@ def expected_error(scene_dict: dict) -> dict:
     lad = _data().get("ladders", {}).get(fam)
     if not lad:
         return {}
-    import math
-
     mesh, flow = scene_dict.get("mesh", {}), scene_dict.get("flow", {})
     here = {"mesh.h_far": mesh.get("h_far"), "mesh.growth": mesh.get("growth"), "flow.penalty": flow.get("penalty")}
     if any(here[k] != v for k, v in lad["at"].items()):

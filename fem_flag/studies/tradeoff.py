@@ -56,6 +56,7 @@ from pathlib import Path
 import numpy as np
 
 from ..io.results import write_json
+from ..presets import family_of
 from ..scene import Scene, SceneError, scene_from_dict
 from .convergence import flatten_observables, observed_order
 
@@ -90,14 +91,9 @@ class Config:
 
 
 def family(scene: Scene) -> str:
-    """``newtonian-<shape>``, ``oldroyd-b`` or ``dumbbells``."""
-    model = scene.polymer.model
-    if model == "oldroyd-b":
-        return "oldroyd-b"
-    if model in ("hookean", "fene"):
-        return "dumbbells"
-    g = scene.geometry
-    return f"newtonian-{g.kind}" + (f"-{g.motion}" if g.kind == "spheroid" else "")
+    """``newtonian-<shape>``, ``oldroyd-b`` or ``dumbbells``: the presets' families
+    (:func:`fem_flag.presets.family_of`), so a study's table and the presets built from it agree."""
+    return family_of(scene.to_dict())
 
 
 def _ladder(h: float, n: int = 4) -> list[float]:
