@@ -177,11 +177,13 @@ def test_unwritable_output_is_one_line(tmp_path):
 def test_memory_guard_refuses_from_the_command_line_and_force_overrides(tmp_path, monkeypatch, capsys):
     # available memory pretended to be 1 MB: the coarse helix's estimated factor (~130 MB) is
     # refused with one error line after the plan's lines, before meshing (no mesh in the cache);
-    # --force runs it anyway
+    # --force runs it anyway (the 1 GB floor under which a shortage only warns is set to 0: the
+    # coarse helix is below it)
     import fem_flag.fem.resources as R
     from fem_flag.cli import main
 
     monkeypatch.setattr(R, "available_memory", lambda: 1 << 20)
+    monkeypatch.setattr(R, "SMALL_BYTES", 0)
     monkeypatch.setenv("FEM_FLAG_MESH_DIR", str(tmp_path / "meshes"))
     scene = tmp_path / "s.toml"
     scene.write_text(SCENE.split("[polymer]")[0] + "[output]\npng = false\n")

@@ -68,8 +68,12 @@ def test_guard_refuses_oversized_quickly():
 
 
 def test_guard_small_memory_and_force(helix_problem, monkeypatch, caplog):
-    """With 1 MB 'available' the fit refuses; force=True factors and solves as without a guard."""
+    """With 1 MB 'available' the fit refuses; force=True factors and solves as without a guard.
+
+    The floor below which a shortage only warns is set to 0 here: this operator's ~160 MB is
+    below the 1 GB floor, and the refusal itself is what is tested."""
     monkeypatch.setattr(resources, "available_memory", lambda: 1_000_000)
+    monkeypatch.setattr(resources, "SMALL_BYTES", 0)
     with pytest.raises(ResourceError, match=r"estimated [0-9.]+ GB but 0\.00 GB is available"):
         make_solver(helix_problem, "direct")
     with caplog.at_level(logging.WARNING, logger="fem_flag.fem.resources"):
@@ -90,9 +94,23 @@ def test_guard_analysis_stage(helix_problem, monkeypatch):
         pytest.skip("needs MKL PARDISO")
     monkeypatch.setattr(solvers, "estimate_factor_memory", lambda n: 0)
     monkeypatch.setattr(resources, "available_memory", lambda: 1_000_000)
+    monkeypatch.setattr(resources, "SMALL_BYTES", 0)  # ~140 MB is below the floor (see above)
     with pytest.raises(ResourceError, match="PARDISO analysis") as err:
         DirectSolver(helix_problem)
     assert err.value.needed > 50e6  # ~140 MB for this operator
+
+
+def test_small_estimate_only_warns_when_the_machine_is_short_now(monkeypatch, caplog):
+    """A momentary shortage (other jobs) does not refuse a factorisation below the 1 GB floor;
+    one just above it is refused, and a huge one is refused whatever the floor."""
+    monkeypatch.setattr(resources, "available_memory", lambda: 200_000_000)  # 0.2 GB free now
+    with caplog.at_level(logging.WARNING, logger="fem_flag.fem.resources"):
+        resources.check_memory(320_000_000, 30_000)  # the coarse helix's ~0.32 GB
+    assert "trying anyway" in caplog.text and "0.32 GB" in caplog.text
+    with pytest.raises(ResourceError, match="1.10 GB but 0.20 GB"):
+        resources.check_memory(resources.SMALL_BYTES + 100_000_000, 150_000)
+    monkeypatch.setattr(resources, "available_memory", lambda: 8 * 10**9)
+    resources.check_memory(resources.SMALL_BYTES + 100_000_000, 150_000)  # fits: silent
 
 
 def test_estimate_within_margin_of_measured(helix_problem):

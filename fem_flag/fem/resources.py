@@ -49,7 +49,12 @@ unknown of factors at 0.14 M unknowns).  Other geometries may fill more than the
 helix: the analysis check catches what the fit misses.
 
 Available memory: ``MemAvailable`` of ``/proc/meminfo`` (Linux), else
-``os.sysconf`` (free physical pages times the page size).
+``os.sysconf`` (free physical pages times the page size).  It is a reading of one
+instant: other jobs on a shared machine move it by gigabytes within seconds.  An
+estimate at or below :data:`SMALL_BYTES` (1 GB: the default helix's factorisation
+is 1.3 GB estimated) is therefore never refused for a momentary shortage, only
+warned about; the guard exists to stop runs that cannot fit, not small ones started
+while the machine was busy.
 """
 
 from __future__ import annotations
@@ -71,6 +76,8 @@ FIT_MARGIN = 1.25
 ANALYSIS_MARGIN = 1.1
 
 GB = 1e9
+#: Estimates at or below this (bytes) only warn when the available memory is short (module doc).
+SMALL_BYTES = 1 * 10**9
 
 
 def estimate_factor_memory(n_unknowns: int) -> int:
@@ -186,8 +193,8 @@ def check_memory(needed: int, n_unknowns: int, force: bool = False, what: str = 
     Raises
     ------
     fem_flag.errors.ResourceError
-        If ``needed`` exceeds :func:`available_memory` and not ``force``.  An
-        unreadable available memory (0) never refuses.
+        If ``needed`` exceeds :func:`available_memory` and :data:`SMALL_BYTES`, and
+        not ``force``.  An unreadable available memory (0) never refuses.
     """
     from fem_flag.errors import ResourceError
 
@@ -196,8 +203,9 @@ def check_memory(needed: int, n_unknowns: int, force: bool = False, what: str = 
     if available <= 0 or needed <= available:
         logger.info("%s: estimated %.2f GB of %.2f GB available", what, needed / GB, available / GB)
         return
-    if force:
-        logger.warning("%s of %d unknowns: estimated %.2f GB exceeds the %.2f GB available; forced",
-                       what, n_unknowns, needed / GB, available / GB)
+    if force or needed <= SMALL_BYTES:
+        logger.warning("%s of %d unknowns: estimated %.2f GB exceeds the %.2f GB available now; %s",
+                       what, n_unknowns, needed / GB, available / GB,
+                       "forced" if force else "trying anyway (small; the machine may be busy)")
         return
     raise ResourceError(memory_message(needed, available, n_unknowns, what), needed=needed, available=available)
