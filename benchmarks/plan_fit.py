@@ -1,12 +1,16 @@
 """Fit the constants of ``fem_flag.plan`` (cells, unknowns, factor and step times) and write
 ``fem_flag/data/plan_fits.json``.
 
-Data: every helix and spheroid mesh in the mesh cache (cells against the size-field integral I),
-the rows of the speed–accuracy studies in ``studies/results/tradeoff/*/rows`` (unknowns, factor
-and solve times), and a few short timed runs made here on the coarse helix (Oldroyd-B steps in
-both forms, dumbbell steps at two ensemble sizes)::
+Data: every helix and spheroid mesh in the mesh cache and every mesh of the speed–accuracy studies'
+rows (cells against the size-field integral I; the rows record their cells), and timed runs made here, one after the other in this process: a Newtonian ladder (the default
+helix and the rotating spheroid over h_body, the coarse helix; unknowns, assembly, factor and
+solve times; its meshes join the cache) and short runs on the coarse helix (Oldroyd-B steps in
+both forms, dumbbell steps at two ensemble sizes).  ``--rows`` fits the times to the studies'
+rows instead (more sizes, but timed while the studies ran, on whatever else the machine was doing)::
 
-    python benchmarks/plan_fit.py [--cache meshes] [--rows studies/results/tradeoff]
+    python benchmarks/plan_fit.py [--cache meshes] [--studies studies/results/tradeoff] [--rows]
+
+Run it on an otherwise idle machine (``uptime``'s load average is recorded with the fit).
 
 It prints each fit's scatter (max |log(predicted/measured)| as a percentage), the number the
 plan's stated uncertainty rests on.  Times depend on the machine and on what else runs on it.
@@ -57,14 +61,43 @@ def power_fit(x, y) -> tuple[float, float, float]:
     return float(math.exp(lc)), float(p), scatter
 
 
-def fit_cells(cache: Path) -> dict:
+def cells_of_rows(root: Path) -> list[tuple]:
+    """(scene, cells, mesh file) of every meshed row of the trade-off studies under ``root``: their
+    scenes with the row's settings applied (no meshing needed; the rows record the cells)."""
+    out = []
+    for f in sorted(root.glob("*/tradeoff.json")):
+        t = json.loads(f.read_text())
+        # geometry and mesh decide the cells (the full dump's polymer keys are not a valid input)
+        base = scene_from_dict({k: t["scene"][k] for k in ("geometry", "mesh")})
+        for r in t["rows"]:
+            if "failed" in r or not r.get("mesh", {}).get("cells"):
+                continue
+            upd: dict = {}
+            for key, v in r["settings"].items():
+                sec, k = key.split(".", 1)
+                upd.setdefault(sec, {})[k] = v
+            upd = {k: v for k, v in upd.items() if k in ("geometry", "mesh")}
+            sc = base.with_updates(**upd)
+            if sc.geometry.kind in ("helix", "spheroid"):
+                out.append((sc, r["mesh"]["cells"], r["mesh"].get("mesh_file")))
+    return out
+
+
+def fit_cells(cache: Path, rows_root: Path) -> dict:
+    """cells = c I^q per geometry kind, over the cached meshes and the trade-off rows' meshes."""
     data: dict = {}
+    seen = set()
     for f in sorted(cache.glob("*.json")):
         side = json.loads(f.read_text())
         sc = scene_of_mesh(side)
         if sc is None or "cells" not in side.get("stats", {}):
             continue
+        seen.add(f.with_suffix(".msh").name)
         data.setdefault(sc.geometry.kind, []).append((size_integral(sc), side["stats"]["cells"]))
+    for sc, cells, name in cells_of_rows(rows_root):
+        if name not in seen:
+            seen.add(name)
+            data.setdefault(sc.geometry.kind, []).append((size_integral(sc), cells))
     out = {}
     for kind, pts in data.items():
         c, q, scatter = power_fit(*zip(*pts))
@@ -90,6 +123,13 @@ def fit_dofs_and_times(rows: list[dict], kinds: dict) -> dict:
             kinds[kind]["velocity_dofs_per_cell"] = float(np.mean([r["mesh"]["velocity_dofs"] / r["mesh"]["cells"] for r in sel]))
             kinds[kind]["pressure_dofs_per_cell"] = float(np.mean([r["mesh"]["pressure_dofs"] / r["mesh"]["cells"] for r in sel]))
     direct = [r for r in newt if r["observables"] and r["label"] != "solver=schur-cg"]
+    for kind in kinds:  # the spheroid's box fills more than the helix at equal unknowns: one fit per kind
+        sel = [r for r in direct if r["mesh"]["mesh_file"].startswith(kind)]
+        if len(sel) >= 3:
+            ck, pk, sk = power_fit([r["mesh"]["velocity_dofs"] + r["mesh"]["pressure_dofs"] for r in sel],
+                                   [r["timings"]["factor"] for r in sel])
+            kinds[kind]["factor_time"] = {"c": ck, "p": pk, "scatter_percent": sk, "runs": len(sel)}
+            print(f"factor time {kind} = {ck:.3g} n^{pk:.3f} (scatter {sk:.0f} %, {len(sel)} runs)")
     n = [r["mesh"]["velocity_dofs"] + r["mesh"]["pressure_dofs"] for r in direct]
     c, p, s = power_fit(n, [r["timings"]["factor"] for r in direct])
     cs, ps, ss = power_fit(n, [r["timings"]["solve"] for r in direct])
@@ -101,6 +141,42 @@ def fit_dofs_and_times(rows: list[dict], kinds: dict) -> dict:
             "solve_time": {"c": cs, "p": ps, "scatter_percent": ss, "runs": len(direct)},
             "assembly_time": {"c": ca, "p": pa, "scatter_percent": sa, "runs": len(direct)},
             "overhead_s": float(np.median(rest))}
+
+
+#: The Newtonian ladder timed by :func:`time_ladder` (scene, h_body values).
+LADDER = (("helix-newtonian", (0.1, 0.07, 0.05, 0.04)), ("spheroid-rotation", (0.14, 0.1, 0.08, 0.06)),
+          (None, (0.2, 0.14, 0.1)))
+
+
+def time_ladder() -> list[dict]:
+    """Run the Newtonian ladder here; rows in the shape :func:`fit_dofs_and_times` reads."""
+    from fem_flag.runner import run
+    from fem_flag.scene import load_scene
+
+    rows = []
+    for name, hs in LADDER:
+        for h in hs:
+            if name is None:
+                sc = scene_from_dict({**COARSE, "mesh": {**COARSE["mesh"], "h_body": h}})
+            else:
+                sc = load_scene(name).with_updates(mesh={"h_body": h})
+            t0 = time.perf_counter()
+            res = run(sc)
+            wall = time.perf_counter() - t0 - res.timings.get("mesh", 0.0)
+            rows.append({"label": f"{name or 'helix-coarse'} h_body={h}", "observables": dict(res.observables),
+                         "mesh": {**res.mesh_info, "mesh_file": res.mesh_info.get("mesh_file") or sc.geometry.kind},
+                         "timings": dict(res.timings), "wall_s": wall})
+            t = res.timings
+            print(f"{rows[-1]['label']}: {t['assemble']:.2f} + {t['factor']:.2f} + {t['solve']:.2f} s "
+                  f"at {res.mesh_info['velocity_dofs'] + res.mesh_info['pressure_dofs']} unknowns", flush=True)
+    return rows
+
+
+def load_average() -> float | None:
+    try:
+        return float(Path("/proc/loadavg").read_text().split()[0])
+    except (OSError, ValueError, IndexError):
+        return None
 
 
 def timed_steps(over: dict, steps: int = 20) -> tuple[float, dict]:
@@ -139,14 +215,19 @@ def fit_steps() -> dict:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--cache", default=str(ROOT / "meshes"))
-    ap.add_argument("--rows", default=str(ROOT / "studies" / "results" / "tradeoff"))
+    ap.add_argument("--studies", default=str(ROOT / "studies" / "results" / "tradeoff"),
+                    help="trade-off studies whose rows' meshes join the cells fit")
+    ap.add_argument("--rows", action="store_true", help="fit the times to the studies' rows instead of timing here")
     a = ap.parse_args()
-    t0 = time.perf_counter()
-    kinds = fit_cells(Path(a.cache))
-    times = fit_dofs_and_times(read_rows(Path(a.rows)), kinds)
+    t0, load0 = time.perf_counter(), load_average()
+    rows = read_rows(Path(a.studies)) if a.rows else time_ladder()
+    kinds = fit_cells(Path(a.cache), Path(a.studies))
+    times = fit_dofs_and_times(rows, kinds)
     steps = fit_steps()
     out = {"kinds": kinds, **times, **steps,
            "fitted_with": {"script": "benchmarks/plan_fit.py", "git_revision": git_revision(),
+                           "times_from": a.rows and "trade-off rows" or "the Newtonian ladder timed here",
+                           "load_average": [load0, load_average()],
                            "date": time.strftime("%Y-%m-%d"), "seconds": round(time.perf_counter() - t0, 1)}}
     path = ROOT / "fem_flag" / "data" / "plan_fits.json"
     path.write_text(json.dumps(out, indent=2) + "\n")

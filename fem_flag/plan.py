@@ -176,7 +176,7 @@ def plan(scene: Scene) -> Plan:
     nv, npr = int(round(k["velocity_dofs_per_cell"] * cells)), int(round(k["pressure_dofs_per_cell"] * cells))
     n = nv + npr
     mem = _resources.estimate_factor_memory(n)
-    ft = f["factor_time"]
+    ft = k.get("factor_time", f["factor_time"])  # per kind where fitted (fill differs by geometry)
     factor_s = ft["c"] * n ** ft["p"]
     solve_s = f["solve_time"]["c"] * n ** f["solve_time"]["p"]
     steps = _steps(scene)
@@ -214,7 +214,8 @@ def format_plan(p: Plan) -> str:
         lines.append(f"plan: {p.steps} steps at ~{_t(p.step_s)} each")
     f = fits()
     cells = max(k["scatter_percent"] for k in f["kinds"].values())
-    times = max(f[k]["scatter_percent"] for k in ("factor_time", "solve_time", "assembly_time"))
+    times = max([f[k]["scatter_percent"] for k in ("solve_time", "assembly_time")]
+                + [k.get("factor_time", f["factor_time"])["scatter_percent"] for k in f["kinds"].values()])
     lines.append(f"plan: total ~{_t(p.total_s)} (fits' largest scatter: cells {cells:.0f} %, times {times:.0f} %; "
                  "times scale with the machine's load)")
     errs = {k: v for k, v in p.expected_error.items() if isinstance(v, float)}

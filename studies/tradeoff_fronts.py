@@ -29,7 +29,7 @@ from fem_flag.studies.tradeoff import tradeoff_study, write_tradeoff
 
 ROOT = Path(__file__).resolve().parent
 scenes = ("spheroid-rotation", "helix-newtonian", "studies/scenes/helix-coarse-oldroyd.toml",
-          "studies/scenes/helix-coarse-hookean-t20.toml")  # embedded names or TOML paths (from the repository root)
+          "studies/scenes/helix-coarse-hookean-t40.toml")  # embedded names or TOML paths (from the repository root)
 out_root = ROOT / "results" / "tradeoff"  # one folder per scene
 budget = None  # seconds of new runs per scene; None: all configurations
 only = None  # run one scene (its name) only
