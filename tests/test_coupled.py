@@ -14,7 +14,7 @@ from fem_flag.cases import couette_setup, coupled_setup
 from fem_flag.errors import PolymerBlowUp
 from fem_flag.io.checkpoint import read_checkpoint
 from fem_flag.models.dumbbells import params_from_scene
-from fem_flag.polymer.engine import CoupledEngine
+from fem_flag.polymer.engine import BLOW_UP_REASONS, CoupledEngine
 from fem_flag.polymer.params import PolymerParams
 from fem_flag.polymer.stress import helical_bins, kramers_kirkwood
 from fem_flag.runner import simulate_coupled
@@ -199,13 +199,13 @@ def test_step_does_not_depend_on_the_block_size(helix, monkeypatch, model, itera
 
 def test_blow_up_has_a_named_reason_and_keeps_the_checkpoint(helix, tmp_path):
     # Hookean Euler–Maruyama with dt/De = 6 (unstable beyond 4): Q → −2Q + 2.45ξ per step, so the
-    # x-extent of some connector exceeds the period (13 sqrt(k_BT/H)) at step 1 or 2
+    # x-extent of some connector exceeds the runaway limit (max(period, 40) sqrt(k_BT/H)) by step 3 or 4
     ck = tmp_path / "ck.h5"
     p = _params(dt=6.0, t_end=600.0, checkpoint_every=1)
     with pytest.raises(PolymerBlowUp) as e:
         simulate_coupled(params=p, progress=False, setup=helix, checkpoint=ck)
     assert e.value.step >= 1
-    assert e.value.reason.split(" (")[0] in ("connector longer than the period", "non-finite bead state") \
+    assert e.value.reason.split(" (")[0] in (BLOW_UP_REASONS[2], BLOW_UP_REASONS[1]) \
         or "outside the mesh" in e.value.reason
     assert e.value.checkpoint == ck
     assert read_checkpoint(ck)["step"] == e.value.step  # last good state, written before the failure

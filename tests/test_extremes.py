@@ -62,7 +62,7 @@ class _March:
 
 
 def test_breakdown_writer_without_a_scene(tmp_path):
-    # (the CLI side of this regression is the "Gd=3" case: exit 3, breakdown.json with the scene)
+    # (the CLI side of this regression is the "b=3.0001-coupled" case: exit 3, breakdown.json with the scene)
     # a prepared set-up run from Python (simulate_coupled) has no scene in the loop's context:
     # the report is still written, with the reason
     path = tmp_path / "breakdown.json"

@@ -129,8 +129,8 @@ def clip_fene(Q, b, frac):
 
 @numba.njit(**_PAR)
 def bad_state(rc, Q, half_period_q, b):
-    """Per-dumbbell code: 0 fine, 1 non-finite, 2 connector x-extent ≥ the period (the dumbbell would wrap
-    onto itself; pass half_period_q = period/s), 3 FENE |Q|² ≥ b."""
+    """Per-dumbbell code: 0 fine, 1 non-finite, 2 connector x-extent |Q_x| ≥ half_period_q (the
+    engine passes max(period/s, its runaway limit): a runaway stretch), 3 FENE |Q|² ≥ b."""
     n = rc.shape[0]
     out = np.zeros(n, dtype=np.int8)
     for i in numba.prange(n):

@@ -80,7 +80,8 @@ Time step (order of operations in :meth:`CoupledEngine.step`)
 8. boundaries on the beads: bounce-back from the tube (2 d n, paper IV.3), reflection at the
    lateral faces; mid-point x wrapped into the period.  A FENE connector pushed to |Q̂|² ≥ b by a
    bounce is shortened to (1 − 1e−9)·sqrt(b) (counted in ``diagnostics['fene_clips']``).
-9. blow-up checks (NaN, connector ≥ half period, FENE overflow, bead outside the mesh) raise
+9. blow-up checks (NaN, a connector's x-extent beyond the period and :data:`RUNAWAY_Q` equilibrium
+   sizes, FENE overflow, bead outside the mesh) raise
    :class:`PolymerBlowUp`; t_{n+1} = (n+1) dt; checkpoint if due.
 
 Items 1–2 and 4–8 run over blocks of :data:`BLOCK` dumbbells (group by group, in dumbbell order),
@@ -170,7 +171,18 @@ logger = logging.getLogger(__name__)
 BLOCK = 65_536
 
 #: Reasons for the codes of :func:`fem_flag.kernels.coupled.bad_state`.
-BLOW_UP_REASONS = {1: "non-finite bead state", 2: "connector longer than the period", 3: "FENE overflow |Q| >= Q_m"}
+BLOW_UP_REASONS = {1: "non-finite bead state",
+                   2: "connector runaway: x-extent beyond the period and 40 equilibrium sizes",
+                   3: "FENE overflow |Q| >= Q_m"}
+
+#: A connector is a runaway when its x-extent |Q̂_x| (units sqrt(k_BT/H)) exceeds both the period
+#: and this many equilibrium sizes.  The engine carries Q itself and locates, evaluates and spreads
+#: each bead at its own wrapped position, so a dumbbell longer than the period is no numerical
+#: failure (the periodic flow sees its images, as the periodic problem does); at equilibrium
+#: Q̂_x ~ N(0, 1), and |Q̂_x| ≥ 40 has probability ~1e-349, so only a runaway stretch (Hookean
+#: springs where the extension rate exceeds 1/(2λ)) reaches it.  The period alone stopped every
+#: large-dumbbell scene (Gd ≳ 1.5 on the helix's period 4.16) at its first steps.
+RUNAWAY_Q = 40.0
 
 #: An observable this many times its Newtonian value is a runaway, not a dilute polymer solution
 #: (γ = η_p/η_s changes U, N, D by O(γ)); FENE connectors stay below Q_m while their forces explode,
@@ -686,7 +698,7 @@ class CoupledEngine:
         if self.setup.recycle is not None:
             recycled = self.setup.recycle(state.rc, state.Q, rng, self.s, self.params.spring)
             self.diagnostics["recycled"] = self.diagnostics.get("recycled", 0) + int(recycled.size)
-        hp = self.period / self.s if self.period else 0.0
+        hp = max(self.period / self.s, RUNAWAY_Q) if self.period else 0.0
         bad = KC.bad_state(state.rc, state.Q, hp, self.b)
         if bad.any():
             raise PolymerBlowUp(state.step, BLOW_UP_REASONS[int(bad.max())]

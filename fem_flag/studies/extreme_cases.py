@@ -170,13 +170,17 @@ def gd_small(ws: Workspace):
 @case("Gd=3")
 def gd_large(ws: Workspace):
     o = ws.run("gd-3", BD + ["polymer.Gd=3.0"])
-    row = _stop(o, "Gd = 3", "Hookean dumbbells, coarse helix (period 4.16)",
-                "named stop: a connector longer than the x-period (2π cos φ = 4.16) has no minimum image")
-    # regression: this stop used to end in KeyError: 'scene' with no breakdown.json; the report
-    # now records the scene that stopped
-    b = o.breakdown or {}
-    row.ok = row.ok and "period" in b.get("reason", "") and (b.get("scene") or {}).get("polymer", {}).get("Gd") == 3.0
-    return row
+    if o.rc != 0:
+        return _stop(o, "Gd = 3", "Hookean dumbbells, coarse helix (period 4.16)", "exit 0")
+    eN, eU = o.obs("N_over_N0") - 1, o.obs("U_over_U0") - 1
+    # equilibrium connectors of rms 3 (x-extent > the period 4.16 for ~5 % of them) are carried:
+    # each bead is located and spread at its own wrapped position (engine.RUNAWAY_Q); from an
+    # equilibrium start the polymer stress of 5 steps (t = 0.1 = De/10) is far below its bulk
+    # value γ, and the noise of 200 dumbbells is a fraction of γ
+    return _row(o, "Gd = 3", "Hookean dumbbells, coarse helix (period 4.16), 200, De 1, 5 steps",
+                f"N/N0 − 1 = {eN:.2e}, U/U0 − 1 = {eU:.2e}",
+                "runs: |N/N0 − 1| and |U/U0 − 1| below γ = 0.05 (5 steps from equilibrium)",
+                abs(eN) < 0.05 and abs(eU) < 0.05)
 
 
 @case("b=3")
@@ -188,9 +192,14 @@ def b_three(ws: Workspace):
 @case("b=3.0001-coupled")
 def b_near_three_coupled(ws: Workspace):
     o = ws.run("b-3.0001", BD + ['polymer.model="fene"', "polymer.b=3.0001"])
-    return _stop(o, "b = 3.0001 (coupled)", "FENE dumbbells, coarse helix, paper start |Q|² = 3kT/H",
-                 "named stop: the paper start sits at 3/b = 99.997 % of the maximum extension, force 3·10⁴ H Q",
-                 note="b just above 3 is only usable with an equilibrium start (homogeneous row)")
+    row = _stop(o, "b = 3.0001 (coupled)", "FENE dumbbells, coarse helix, paper start |Q|² = 3kT/H",
+                "named stop: the paper start sits at 3/b = 99.997 % of the maximum extension, force 3·10⁴ H Q",
+                note="b just above 3 is only usable with an equilibrium start (homogeneous row)")
+    # regression: a dumbbell stop used to end in KeyError: 'scene' with no breakdown.json; the
+    # report now records the scene that stopped
+    b = o.breakdown or {}
+    row.ok = row.ok and (b.get("scene") or {}).get("polymer", {}).get("b") == 3.0001
+    return row
 
 
 @case("b=3.0001-rheology")
