@@ -10,9 +10,11 @@ configuration costs seconds to minutes on two cores.  Each scene's study lives i
 Checks (physics, not the numbers of one run): the torque converges under h_body refinement with
 an observed order between 1.5 and 3.5 (P2/P1 with a penalty body whose surface is straight-sided:
 second order expected), its changes shrinking along the ladder; refining the mesh away from the
-body (growth → 0) lowers the torque (a coarse graded mesh over-estimates the dissipation); halving the
-dumbbells raises the standard error of N/N0 by √2 (within the error of an error estimate from
-n_eff ≥ 30 samples, ±40 %); and every configuration either finished or failed with a reason.
+body (growth → 0) lowers the torque (a coarse graded mesh over-estimates the dissipation); the
+standard error of N/N0 falls as N^(-1/2) over the three ensemble sizes of the dumbbell front (the
+log-log slope within 3 of its standard errors of −1/2, each error estimate from n_eff ≥ 30 samples
+being uncertain by at most 13 %), and no error bar there rests on fewer than 30 independent
+samples; and every configuration either finished or failed with a reason.
 """
 
 # %% [markdown]
@@ -22,6 +24,8 @@ n_eff ≥ 30 samples, ±40 %); and every configuration either finished or failed
 import argparse
 import math
 from pathlib import Path
+
+import numpy as np
 
 from fem_flag.scene import load_scene, scene_from_dict
 from fem_flag.studies import literate
@@ -104,16 +108,22 @@ def check(tables: dict, p) -> None:
             # the graded mesh away from the body over-estimates the dissipation: finer growth lowers it
             assert t["reference"][head]["corrections"]["growth"]["correction"] < 0, name
         if t["family"] == "dumbbells" and p.full:
-            rows = {r["label"]: r for r in t["rows"] if "failed" not in r}
             n = t["scene"]["polymer"]["dumbbells"]
             full = next(r for r in t["rows"] if r["knob"] == "h_body" and "failed" not in r
                         and math.isclose(r["settings"]["mesh.h_body"], t["scene"]["mesh"]["h_body"]))
-            half = rows.get(f"dumbbells={n // 2}")
-            reliable = all("unreliable" in r and "N_over_N0" not in r["unreliable"] for r in (full, half or full))
+            sizes = [(n, full)] + [(r["settings"]["polymer.dumbbells"], r) for r in t["rows"]
+                                   if r["knob"] == "dumbbells" and "failed" not in r]
+            reliable = all("N_over_N0" not in r.get("unreliable", ["N_over_N0"]) for _, r in sizes)
             assert reliable, f"{name}: N/N0's error bars rest on fewer than 30 independent samples: run longer"
-            if half is not None:
-                ratio = half["observables"]["N_over_N0_se"] / full["observables"]["N_over_N0_se"]
-                assert 0.6 * math.sqrt(2) < ratio < 1.4 * math.sqrt(2), ratio
+            assert len(sizes) >= 3, f"{name}: the 1/sqrt(N) law needs three ensemble sizes"
+            # the standard error of N/N0 against the ensemble size: slope -1/2 in log-log.  Each error
+            # estimate from n_eff >= 30 samples is itself uncertain by 1/sqrt(2 n_eff) <= 13 %; the
+            # slope's tolerance is 3 of its standard errors from that
+            x = np.log([m for m, _ in sizes])
+            y = np.log([r["observables"]["N_over_N0_se"] for _, r in sizes])
+            slope = float(np.polyfit(x, y, 1)[0])
+            tol = 3 * (1 / math.sqrt(2 * 30)) / math.sqrt(float(np.sum((x - x.mean()) ** 2)))
+            assert abs(slope + 0.5) < tol, (name, slope, tol)
 
 
 def main(**overrides) -> dict:
