@@ -1,0 +1,292 @@
+"""The reference study's Fig. 5a and 5b: the polymer size and concentration dependence of the
+coupled helix (Hookean dumbbells, two-way coupled Brownian dynamics).
+
+Fig. 5a: U/U0 and N/N0 against the Gradient number Gd (dumbbell size over the flow length 1/k) at
+De = 1, γ = 0.05, with the Oldroyd-B continuum (the Gd → 0 limit) as a line and the E. coli point
+(De = 0.7, Gd = 0.34).  Fig. 5b: the polymer torque (N − N0)/N0 against γ at Gd = 0.55, De = 1,
+with the apparent polymer viscosity γ (slope 1) as the dashed line.
+
+Four sweep files (``studies/sweeps/fig5a.toml``, ``fig5b.toml``, ``fig5a-ecoli.toml``,
+``fig5-oldroyd.toml``) are run by ``fem-flag sweep`` into ``--runs DIR/<file stem>`` (resumable: a
+rerun only runs what is missing; killed points resume from their checkpoints); the tables and
+figures go to ``studies/results/fig5/``::
+
+    python studies/fig5ab.py --runs results            # ~1 h on 2 cores from nothing
+    python studies/fig5ab.py --runs results --report   # tables, figures and checks from disk
+
+Settings (coarse helix r_f = 0.2, box 6, h_body = 0.1, h_far = 1; dt = 0.02; t = 40; 2·10⁴
+dumbbells seeded in r < 3): the dumbbell front of ``studies/results/tradeoff/helix-coarse-hookean-t40``
+resolves no mesh or dt bias at this mesh against its standard errors, and its finest mesh moves N/N0 by
+less than 0.1 % of N0; the statistical error is each point's own standard error (n_eff from the
+autocorrelation time; a point with fewer than 30 independent samples is drawn hollow).  The study's
+filament is r_f = 10⁻³ on an immersed-boundary grid: ours is 200 times thicker, so its
+polymer torque is made over a larger surface and at smaller gradients (see the README's Results).
+
+Checks (physics): the smallest dumbbells (Gd = 0.0055) reproduce the Oldroyd-B continuum within 3
+standard errors plus 0.1 γ (the polymer-free box corners, ~3 % of the polymer torque, and the
+dumbbells' finite size); the polymer torque falls at large Gd (the largest Gd's N/N0 − 1 below half
+the smallest's, U/U0 closer to 1); and in Fig. 5b the polymer torque is linear in γ (a line through
+the origin fits within χ², p > 10⁻³) with a slope below 1 (the flagellum feels less than η_s + η_p).
+"""
+
+# %% [markdown]
+# ## Parameters
+
+# %%
+import argparse
+import math
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent
+sweeps = {"gd": ROOT / "sweeps" / "fig5a.toml", "gamma": ROOT / "sweeps" / "fig5b.toml",
+          "ecoli": ROOT / "sweeps" / "fig5a-ecoli.toml", "oldroyd": ROOT / "sweeps" / "fig5-oldroyd.toml"}
+runs = Path("results")  # the sweeps' directories: runs/<file stem>/
+tables = ROOT / "results" / "fig5"  # the committed tables (<file stem>.csv, each sweep's sweep_combined.csv)
+out = ROOT / "results" / "fig5"  # where the tables, figures and fig5ab.json are written
+report_only = False  # True: the sweeps' tables from their points on disk, run nothing
+full = True  # False: read the committed tables (no sweep), write the figures to out, run the checks
+
+PARAMETERS = ("sweeps", "runs", "tables", "out", "report_only", "full")
+# small settings (tests): the committed tables through the Table, Figure and Checks cells (seconds)
+SMALL = {"full": False}
+
+
+def settings(**overrides):
+    from fem_flag.studies import literate
+
+    return literate.settings(globals(), PARAMETERS, overrides)
+
+
+# %% [markdown]
+# ## Run
+
+# %%
+def read_csv(path: Path) -> list[dict]:
+    """A sweep's combined table: numbers as floats, the ``*_reliable`` flags as booleans."""
+    import csv
+
+    def conv(k, v):
+        if v == "":
+            return None
+        if k.endswith("_reliable"):
+            return v == "True"
+        try:
+            return float(v)
+        except ValueError:
+            return v
+
+    with path.open(newline="") as fh:
+        return [{k: conv(k, v) for k, v in row.items()} for row in csv.DictReader(fh)]
+
+
+def write_table(sweep_dir: Path, path: Path) -> None:
+    """The sweep's combined table with a ``reason`` column from its per-run rows (a failed point's
+    reason without the checkpoint's path, which names this machine's directories)."""
+    import csv
+    import re
+
+    def rows(f):
+        with f.open(newline="") as fh:
+            return list(csv.DictReader(fh))
+
+    runs, combined = rows(sweep_dir / "sweep.csv"), rows(sweep_dir / "sweep_combined.csv")
+    axes = [k for k in combined[0] if k.startswith(("polymer.", "geometry.", "mesh.", "time.", "flow."))]
+    why = {tuple(r[a] for a in axes): re.sub(r" \(last good checkpoint: [^)]*\)", "", r.get("reason") or "")
+           for r in runs}
+    with path.open("w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=list(combined[0]) + ["reason"])
+        w.writeheader()
+        for r in combined:
+            w.writerow({**r, "reason": why.get(tuple(r[a] for a in axes), "")})
+
+
+def run_sweeps(p) -> dict:
+    """Run (or only report) every sweep, copy its combined table to ``out``; the rows by name.
+    With ``full`` False nothing runs: the rows are the committed tables'."""
+    rows = {}
+    for name, path in p.sweeps.items():
+        table_csv = Path(p.tables) / f"{path.stem}.csv"
+        if p.full:
+            from fem_flag.cli import main as cli
+
+            d = Path(p.runs) / path.stem
+            code = cli(["sweep", str(path), "--out", str(d), "--meshes", str(Path(p.runs) / "meshes")]
+                       + (["--report"] if p.report_only else []))  # one mesh file for all the figures' points
+            if code not in (0, 3):  # 3: some point failed (recorded); the figure marks what is missing
+                raise SystemExit(f"fem-flag sweep {path.name} exited {code}")
+            Path(p.out).mkdir(parents=True, exist_ok=True)
+            table_csv = Path(p.out) / f"{path.stem}.csv"
+            write_table(d, table_csv)
+        rows[name] = read_csv(table_csv)
+    return rows
+
+
+# %% [markdown]
+# ## Table
+
+# %%
+OBS = ("U_over_U0", "N_over_N0")
+
+
+def value(row: dict, name: str) -> tuple[float, float, bool]:
+    """(value, standard error, reliable) of an observable in a combined sweep row (NaN if missing)."""
+    v, se, ok = row.get(name), row.get(f"{name}_se"), row.get(f"{name}_reliable")
+    return (float("nan") if v is None else float(v), float("nan") if se is None else float(se),
+            True if ok is None else bool(ok))
+
+
+def table(rows: dict) -> dict:
+    def points(key, sel):
+        pts = []
+        for r in sel:
+            if r.get("status") != "done":
+                pts.append({key: r[f"polymer.{key}"], "status": r.get("status"), "reason": r.get("reason")})
+                continue
+            pt = {key: r[f"polymer.{key}"], "status": "done", "wall_s": r.get("wall_seconds")}
+            for o in OBS:
+                pt[o], pt[o + "_se"], pt[o + "_reliable"] = value(r, o)
+            pts.append(pt)
+        return sorted(pts, key=lambda q: q[key])
+
+    ob = rows["oldroyd"][0]
+    return {"fig5a": points("Gd", rows["gd"]), "fig5b": points("gamma", rows["gamma"]),
+            "ecoli": points("Gd", rows["ecoli"]),
+            "oldroyd": {o: value(ob, o)[0] for o in OBS} | {"De": ob["polymer.De"], "gamma": ob["polymer.gamma"]}}
+
+
+def fit_through_origin(x, y, se) -> dict:
+    """Weighted least squares y = s·x; slope, its standard error and the χ² p-value of the line."""
+    from scipy import stats
+
+    x, y, w = np.asarray(x), np.asarray(y), 1 / np.asarray(se) ** 2
+    s = float(np.sum(w * x * y) / np.sum(w * x * x))
+    s_se = float(1 / math.sqrt(np.sum(w * x * x)))
+    chi2 = float(np.sum(w * (y - s * x) ** 2))
+    return {"slope": s, "slope_se": s_se, "chi2": chi2, "dof": len(x) - 1,
+            "p": float(stats.chi2.sf(chi2, len(x) - 1))}
+
+
+def fig5b_points(t: dict) -> list[dict]:
+    """Fig. 5b's points: its own sweep plus fig5a's Gd = 0.55 point (γ = 0.05, the same scene)."""
+    extra = [dict(q, gamma=0.05) for q in t["fig5a"] if q["status"] == "done" and math.isclose(q["Gd"], 0.55)]
+    return sorted([q for q in t["fig5b"] if q["status"] == "done"] + extra, key=lambda q: q["gamma"])
+
+
+def show(t: dict) -> None:
+    ob = t["oldroyd"]
+    print(f"Oldroyd-B (De {ob['De']:g}, γ {ob['gamma']:g}): U/U0 = {ob['U_over_U0']:.4f}, N/N0 = {ob['N_over_N0']:.4f}")
+    for key, pts in (("Gd", t["fig5a"]), ("Gd", t["ecoli"]), ("gamma", fig5b_points(t))):
+        print(f"\n{key:>8s} {'U/U0':>18s} {'N/N0':>18s}  wall s")
+        for q in pts:
+            if q["status"] != "done":
+                print(f"{q[key]:8.4g} {q['status']}: {q.get('reason')}")
+                continue
+            cells = [f"{q[o]:.4f} ± {q[o + '_se']:.4f}{'' if q[o + '_reliable'] else '*'}" for o in OBS]
+            print(f"{q[key]:8.4g} {cells[0]:>18s} {cells[1]:>18s}  {q['wall_s']:.0f}")
+    print("(* fewer than 30 independent samples: the error bar is an underestimate)")
+
+
+# %% [markdown]
+# ## Figure
+
+# %%
+def figures(t: dict, out: Path) -> dict:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    out.mkdir(parents=True, exist_ok=True)
+    files = {}
+    fig, axes = plt.subplots(1, 2, figsize=(10, 4), constrained_layout=True)
+    gamma = t["oldroyd"]["gamma"]
+    for ax, o, label in zip(axes, OBS, ("U/U$_0$ (swimming speed)", "N/N$_0$ (torque)")):
+        pts = [q for q in t["fig5a"] if q["status"] == "done"]
+        for reliable in (True, False):
+            sel = [q for q in pts if q[o + "_reliable"] == reliable]
+            if sel:
+                ax.errorbar([q["Gd"] for q in sel], [q[o] for q in sel], yerr=[q[o + "_se"] for q in sel],
+                            fmt="o", mfc="C0" if reliable else "white", color="C0", capsize=3,
+                            label="Hookean dumbbells, De = 1" + ("" if reliable else " (n$_{eff}$ < 30)"))
+        ax.plot(sorted(q["Gd"] for q in pts), [q[o] for q in sorted(pts, key=lambda q: q["Gd"])], "-", color="C0", lw=0.8)
+        ax.axhline(t["oldroyd"][o], color="C1", ls="--", label="Oldroyd-B (Gd → 0), De = 1")
+        ax.axhline(1.0, color="k", lw=0.8, label="Newtonian solvent")
+        if o == "N_over_N0":
+            ax.axhline(1 + gamma, color="grey", ls=":", label="1 + γ (apparent viscosity)")
+        for q in t["ecoli"]:
+            if q["status"] == "done":
+                ax.errorbar([q["Gd"]], [q[o]], yerr=[q[o + "_se"]], fmt="s", color="k", capsize=3,
+                            mfc="k" if q[o + "_reliable"] else "white",
+                            label="E. coli: De = 0.7, Gd = 0.34" + ("" if q[o + "_reliable"] else " (n$_{eff}$ < 30)"))
+        ax.set_xscale("log")
+        ax.set_xlabel("Gd = $\\sqrt{3 k_BT/H}\\,k$ (dumbbell size × k)")
+        ax.set_ylabel(label)
+        ax.legend(fontsize=7)
+    fig.suptitle(f"Fig. 5a: coupled helix (φ = 0.27π, r$_f$ = 0.2/k), γ = {gamma:g}; mean ± standard error")
+    files["fig5a"] = out / "fig5a.png"
+    fig.savefig(files["fig5a"], dpi=120)
+    plt.close(fig)
+
+    pts = fig5b_points(t)
+    fig, ax = plt.subplots(figsize=(5, 4), constrained_layout=True)
+    g = np.array([q["gamma"] for q in pts])
+    y = np.array([q["N_over_N0"] - 1 for q in pts])
+    se = np.array([q["N_over_N0_se"] for q in pts])
+    ax.errorbar(g, y, yerr=se, fmt="o", capsize=3, label="Hookean dumbbells, Gd = 0.55, De = 1")
+    gg = np.linspace(0, max(g) * 1.05, 50)
+    if len(pts) >= 2:
+        f = fit_through_origin(g, y, se)
+        ax.plot(gg, f["slope"] * gg, "-", color="C0", lw=0.8,
+                label=f"fit (N−N$_0$)/N$_0$ = ({f['slope']:.3f} ± {f['slope_se']:.3f}) γ")
+    ax.plot(gg, gg, "k--", label="γ (apparent polymer viscosity)")
+    ax.set_xlabel("γ = η$_p$/η$_s$")
+    ax.set_ylabel("(N − N$_0$)/N$_0$ (polymer torque)")
+    ax.set_title("Fig. 5b: polymer torque against concentration")
+    ax.legend(fontsize=7)
+    files["fig5b"] = out / "fig5b.png"
+    fig.savefig(files["fig5b"], dpi=120)
+    plt.close(fig)
+    return files
+
+
+# %% [markdown]
+# ## Checks
+
+# %%
+def check(t: dict) -> dict:
+    gamma, ob = t["oldroyd"]["gamma"], t["oldroyd"]
+    pts = [q for q in t["fig5a"] if q["status"] == "done"]
+    assert len(pts) == len(t["fig5a"]) and len(pts) >= 8, [q for q in t["fig5a"] if q["status"] != "done"]
+    small, large = pts[0], pts[-1]
+    for o in OBS:  # Gd -> 0: the dumbbells are the Oldroyd-B fluid
+        assert abs(small[o] - ob[o]) < 3 * small[o + "_se"] + 0.1 * gamma, (o, small[o], ob[o])
+    # Gd large: the dumbbells span the flow's gradients and stop adding stress
+    assert large["N_over_N0"] - 1 < 0.5 * (small["N_over_N0"] - 1), (small["N_over_N0"], large["N_over_N0"])
+    assert abs(large["U_over_U0"] - 1) < abs(small["U_over_U0"] - 1) + 3 * large["U_over_U0_se"]
+    b = fit_through_origin([q["gamma"] for q in fig5b_points(t)], [q["N_over_N0"] - 1 for q in fig5b_points(t)],
+                           [q["N_over_N0_se"] for q in fig5b_points(t)])
+    assert b["dof"] >= 3 and b["p"] > 1e-3, b  # linear in γ
+    assert b["slope"] + 3 * b["slope_se"] < 1, b  # below the apparent viscosity
+    return {"fig5b_fit": b}
+
+
+def main(**overrides) -> dict:
+    p = settings(**overrides)
+    t = table(run_sweeps(p))
+    show(t)
+    files = figures(t, Path(p.out))
+    checks = check(t)
+    from fem_flag.io.results import write_json
+
+    write_json({**t, **checks, "figures": {k: v.name for k, v in files.items()}}, Path(p.out) / "fig5ab.json")
+    return t
+
+
+if __name__ == "__main__":
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--runs", default="results", help="directory of the sweeps' directories")
+    ap.add_argument("--report", action="store_true", help="tables, figures and checks from disk; run nothing")
+    a = ap.parse_args()
+    main(runs=Path(a.runs), report_only=a.report)
