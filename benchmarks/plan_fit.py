@@ -179,12 +179,23 @@ def load_average() -> float | None:
         return None
 
 
-def timed_steps(over: dict, steps: int = 20) -> tuple[float, dict]:
+#: Step counts of the two timed runs whose difference gives the time of a step, free of the
+#: one-off work of a run's first steps (kernels loaded from numba's cache, first allocations).
+#: Measured on the coarse helix with 5000 dumbbells: 0.143 s per step this way against 0.140 s
+#: from a 20-step average, so that work is small there; the difference costs 50 steps more.
+STEPS = (10, 60)
+
+
+def timed_step(over: dict) -> tuple[float, dict]:
+    """Seconds per step of the coarse helix with ``over``: (T(60) − T(10)) / 50 of two runs."""
     from fem_flag.runner import run
 
-    d = {**COARSE, **over}
-    res = run(scene_from_dict(d))
-    return res.timings["time_loop"] / steps, res.mesh_info
+    loops = []
+    for n in STEPS:
+        d = {**COARSE, **over, "time": {"dt": over["time"]["dt"], "t_end": n * over["time"]["dt"]}}
+        res = run(scene_from_dict(d))
+        loops.append(res.timings["time_loop"])
+    return (loops[1] - loops[0]) / (STEPS[1] - STEPS[0]), res.mesh_info
 
 
 def fit_steps() -> dict:
@@ -192,16 +203,15 @@ def fit_steps() -> dict:
     back-solves, the load assembly) plus a part per dumbbell, from two ensemble sizes."""
     out = {}
     for log in (False, True):
-        dt = 0.05
-        s, mi = timed_steps({"polymer": {"model": "oldroyd-b", "De": 1.0, "gamma": 0.05, "log_conformation": log},
-                             "time": {"dt": dt, "t_end": 20 * dt}})
+        s, mi = timed_step({"polymer": {"model": "oldroyd-b", "De": 1.0, "gamma": 0.05, "log_conformation": log},
+                            "time": {"dt": 0.05}})
         n = mi["velocity_dofs"] + mi["pressure_dofs"]
         out["log" if log else "stress"] = s / n
         print(f"Oldroyd-B {'log' if log else 'stress'} form: {s:.3f} s per step at {n} unknowns")
     sizes, steps = (5000, 20000), []
     for nd in sizes:
-        s, mi = timed_steps({"polymer": {"model": "hookean", "De": 1.0, "Gd": 0.55, "gamma": 0.05, "dumbbells": nd},
-                             "time": {"dt": 0.02, "t_end": 0.4}})
+        s, mi = timed_step({"polymer": {"model": "hookean", "De": 1.0, "Gd": 0.55, "gamma": 0.05, "dumbbells": nd},
+                            "time": {"dt": 0.02}})
         n = mi["velocity_dofs"] + mi["pressure_dofs"]
         steps.append(s)
         print(f"dumbbells {nd}: {s:.3f} s per step at {n} unknowns")

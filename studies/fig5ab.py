@@ -11,16 +11,16 @@ Four sweep files (``studies/sweeps/fig5a.toml``, ``fig5b.toml``, ``fig5a-ecoli.t
 rerun only runs what is missing; killed points resume from their checkpoints); the tables and
 figures go to ``studies/results/fig5/``::
 
-    python studies/fig5ab.py --runs results            # ~1 h on 2 cores from nothing
+    python studies/fig5ab.py --runs results            # ~1 h on 2 shared cores from nothing (measured: 47 min, beside other jobs)
     python studies/fig5ab.py --runs results --report   # tables, figures and checks from disk
 
-Settings (coarse helix r_f = 0.2, box 6, h_body = 0.1, h_far = 1; dt = 0.02; t = 40; 2·10⁴
-dumbbells seeded in r < 3): the dumbbell front of ``studies/results/tradeoff/helix-coarse-hookean-t40``
-resolves no mesh or dt bias at this mesh against its standard errors, and its finest mesh moves N/N0 by
-less than 0.1 % of N0; the statistical error is each point's own standard error (n_eff from the
+Settings (coarse helix r_f = 0.2, box 6, h_body = 0.1414, h_far = 1; dt = 0.02; t = 40; 10⁴
+dumbbells seeded in r < 3): on the dumbbell front ``studies/results/tradeoff/helix-coarse-hookean-t40``
+(De 0.2) h_body 0.2, 0.14 and 0.1 give N/N0 within its standard error (0.00056) and dt 0.04 moves it
+by 1.5σ (not resolved), so a point's error is its own standard error (n_eff from the
 autocorrelation time; a point with fewer than 30 independent samples is drawn hollow).  The study's
-filament is r_f = 10⁻³ on an immersed-boundary grid: ours is 200 times thicker, so its
-polymer torque is made over a larger surface and at smaller gradients (see the README's Results).
+filament is r_f = 10⁻³ on an immersed-boundary grid: ours is 200 times thicker, so its polymer
+torque is made over a larger surface and at smaller gradients (see the README's Results).
 
 Checks (physics): the smallest dumbbells (Gd = 0.0055) reproduce the Oldroyd-B continuum within 3
 standard errors plus 0.1 γ (the polymer-free box corners, ~3 % of the polymer torque, and the

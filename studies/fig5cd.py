@@ -6,7 +6,7 @@ contribution starts to fall.
 De = 0.5 and 2 are ``studies/sweeps/fig5cd.toml``; De = 1 is Fig. 5a's sweep (``fig5a.toml``), all
 with the same settings (see ``studies/fig5ab.py``)::
 
-    python studies/fig5cd.py --runs results            # ~40 min on 2 cores from nothing
+    python studies/fig5cd.py --runs results            # ~50 min on 2 shared cores from nothing (measured: 51 min, beside other jobs)
     python studies/fig5cd.py --runs results --report   # from disk
 
 Reading of the curve, per De: the plateau y0 is the mean of (N/N0 − 1)/γ over the two smallest Gd
