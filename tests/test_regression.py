@@ -5,8 +5,17 @@ module doc of :mod:`regression.cases` says why).
 
 Tolerances: Newtonian observables 1e-10 relative (the same operator, factorisation and solve;
 the direct solver's round-off is ~1e-14, so 1e-10 leaves room only for a change in the summation
-order of assembly).  Seeded dumbbell and Oldroyd-B runs: 1e-12 relative on every observable and
-series entry.  The dumbbell runs are bit-identical (the merged step sums the load block by block
+order of assembly).  Seeded dumbbell and Oldroyd-B runs: 1e-10 relative on every observable and
+series entry (1e-12 on the machine the baseline was recorded on; see below).  Observables whose
+exact value is zero (a rotating helix's axial force, a reciprocity error) are round-off: they are
+compared absolutely, to 1e-13 of the case's largest observable.
+
+Across CPUs: on an AMD EPYC machine the unchanged code (the revision before this tolerance,
+run from its own checkout) missed the 1e-12 bounds by round-off only — the Oldroyd-B series by up
+to 2.4e-12 relative, a dumbbell standard error by 1.6e-12, and the zero observables (2e-15 against
+7e-15) — MKL choosing other kernels, and so another summation order, on another CPU.  1e-10 is
+that spread with a margin of forty and still six orders below what a change of the physics or of
+the seeded streams moves (1e-4 and more).  The dumbbell runs are bit-identical (the merged step sums the load block by block
 for every number of fixed-point iterations; with the cases' 500 dumbbells there is one block, as in
 the old whole-ensemble pass).  The Oldroyd-B stress form moved by up to 5e-14: the shared penalty
 torque uses the Newtonian core's summation order in 3-D, and the lagged-LU back-solve of the
@@ -32,7 +41,9 @@ from regression.cases import BASELINE, CASES, record_fresh, unpack_meshes
 
 BASE = json.loads(BASELINE.read_text())
 NEWTONIAN_RTOL = 1e-10
-SEEDED_RTOL = 1e-12
+SEEDED_RTOL = 1e-10
+#: Round-off zeros are compared absolutely, to this fraction of the case's largest observable.
+ZERO_ATOL = 1e-13
 #: Field sums (a check that the fields written to VTU are the same fields): three fresh runs of the
 #: unchanged code gave the sheet's Oldroyd-B pressure sum to within 2e-10 relative (the threaded
 #: factorisation's last bits in a nearly singular pressure block), while every observable and series
@@ -60,8 +71,11 @@ def test_regression(name, meshes):
     seeded = bool(old["series"])
     rtol = SEEDED_RTOL if seeded else NEWTONIAN_RTOL
     assert set(old["observables"]) <= set(new["observables"]), set(old["observables"]) - set(new["observables"])
+    scale = max(abs(v) for v in old["observables"].values())
+    atol = ZERO_ATOL * scale
     bad = {k: (v, new["observables"][k]) for k, v in old["observables"].items()
-           if not _close(v, new["observables"][k], rtol)}
+           if not (_close(v, new["observables"][k], rtol)
+                   or (abs(v) <= atol and abs(new["observables"][k]) <= atol))}
     assert not bad, bad
     for k, v in old["series"].items():
         assert len(new["series"][k]) == len(v), k
