@@ -234,7 +234,11 @@ def figures(t: dict, out: Path) -> dict:
     g = np.array([q["gamma"] for q in pts])
     y = np.array([q["N_over_N0"] - 1 for q in pts])
     se = np.array([q["N_over_N0_se"] for q in pts])
-    ax.errorbar(g, y, yerr=se, fmt="o", capsize=3, label="Hookean dumbbells, Gd = 0.55, De = 1")
+    rel = np.array([q["N_over_N0_reliable"] for q in pts], bool)
+    for sel, tag in ((rel, ""), (~rel, " (n$_{eff}$ < 30)")):
+        if sel.any():
+            ax.errorbar(g[sel], y[sel], yerr=se[sel], fmt="o", color="C0", mfc="C0" if tag == "" else "white",
+                        capsize=3, label="Hookean dumbbells, Gd = 0.55, De = 1" + tag)
     gg = np.linspace(0, max(g) * 1.05, 50)
     if len(pts) >= 2:
         f = fit_through_origin(g, y, se)
@@ -243,7 +247,7 @@ def figures(t: dict, out: Path) -> dict:
     ax.plot(gg, gg, "k--", label="γ (apparent polymer viscosity)")
     ax.set_xlabel("γ = η$_p$/η$_s$")
     ax.set_ylabel("(N − N$_0$)/N$_0$ (polymer torque)")
-    ax.set_title("Fig. 5b: polymer torque against concentration")
+    ax.set_title("Fig. 5b: polymer torque against concentration\n(coupled helix, r$_f$ = 0.2/k; mean ± standard error)", fontsize=10)
     ax.legend(fontsize=7)
     files["fig5b"] = out / "fig5b.png"
     fig.savefig(files["fig5b"], dpi=120)
