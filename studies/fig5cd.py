@@ -149,7 +149,7 @@ def law(points: list[dict], fit_from: float, draws: int = 4000, seed: int = 0) -
     return res
 
 
-def show(c: dict, laws: dict) -> None:
+def show(c: dict, laws: dict, fit_from: float) -> None:
     for de, pts in c.items():
         print(f"\nDe = {de:g}")
         print(f"{'Gd':>8s} {'(N/N0-1)/γ':>18s} {'U/U0':>18s}")
@@ -223,7 +223,7 @@ def figure(c: dict, laws: dict, out: Path) -> Path:
 # ## Checks
 
 # %%
-def check(c: dict, laws: dict) -> None:
+def check(c: dict, laws: dict, fit_from: float) -> None:
     for de, pts in c.items():
         assert all(q["status"] == "done" or q["reason"] for q in pts), de
         # the polymer torque falls at large Gd: every step from Gd = fit_from on is down by more than 3
@@ -239,9 +239,9 @@ def main(**overrides) -> dict:
     p = settings(**overrides)
     c = curves(run_sweeps(p))
     laws = {de: law(pts, p.fit_from) for de, pts in c.items()}
-    show(c, laws)
+    show(c, laws, p.fit_from)
     png = figure(c, laws, Path(p.out))
-    check(c, laws)
+    check(c, laws, p.fit_from)
     from fem_flag.io.results import write_json
 
     write_json({"curves": {str(k): v for k, v in c.items()}, "laws": {str(k): v for k, v in laws.items()},
