@@ -63,64 +63,15 @@ def settings(**overrides):
 # ## Run
 
 # %%
-def read_csv(path: Path) -> list[dict]:
-    """A sweep's combined table: numbers as floats, the ``*_reliable`` flags as booleans."""
-    import csv
-
-    def conv(k, v):
-        if v == "":
-            return None
-        if k.endswith("_reliable"):
-            return v == "True"
-        try:
-            return float(v)
-        except ValueError:
-            return v
-
-    with path.open(newline="") as fh:
-        return [{k: conv(k, v) for k, v in row.items()} for row in csv.DictReader(fh)]
-
-
-def write_table(sweep_dir: Path, path: Path) -> None:
-    """The sweep's combined table with a ``reason`` column from its per-run rows (a failed point's
-    reason without the checkpoint's path, which names this machine's directories)."""
-    import csv
-    import re
-
-    def rows(f):
-        with f.open(newline="") as fh:
-            return list(csv.DictReader(fh))
-
-    runs, combined = rows(sweep_dir / "sweep.csv"), rows(sweep_dir / "sweep_combined.csv")
-    axes = [k for k in combined[0] if k.startswith(("polymer.", "geometry.", "mesh.", "time.", "flow."))]
-    why = {tuple(r[a] for a in axes): re.sub(r" \(last good checkpoint: [^)]*\)", "", r.get("reason") or "")
-           for r in runs}
-    with path.open("w", newline="") as fh:
-        w = csv.DictWriter(fh, fieldnames=list(combined[0]) + ["reason"])
-        w.writeheader()
-        for r in combined:
-            w.writerow({**r, "reason": why.get(tuple(r[a] for a in axes), "")})
+from fem_flag.studies.figsweeps import value
 
 
 def run_sweeps(p) -> dict:
     """Run (or only report) every sweep, copy its combined table to ``out``; the rows by name.
     With ``full`` False nothing runs: the rows are the committed tables'."""
-    rows = {}
-    for name, path in p.sweeps.items():
-        table_csv = Path(p.tables) / f"{path.stem}.csv"
-        if p.full:
-            from fem_flag.cli import main as cli
+    from fem_flag.studies.figsweeps import sweep_rows
 
-            d = Path(p.runs) / path.stem
-            code = cli(["sweep", str(path), "--out", str(d), "--meshes", str(Path(p.runs) / "meshes")]
-                       + (["--report"] if p.report_only else []))  # one mesh file for all the figures' points
-            if code not in (0, 3):  # 3: some point failed (recorded); the figure marks what is missing
-                raise SystemExit(f"fem-flag sweep {path.name} exited {code}")
-            Path(p.out).mkdir(parents=True, exist_ok=True)
-            table_csv = Path(p.out) / f"{path.stem}.csv"
-            write_table(d, table_csv)
-        rows[name] = read_csv(table_csv)
-    return rows
+    return sweep_rows(p.sweeps, runs=p.runs, tables=p.tables, out=p.out, full=p.full, report_only=p.report_only)
 
 
 # %% [markdown]
@@ -128,13 +79,6 @@ def run_sweeps(p) -> dict:
 
 # %%
 OBS = ("U_over_U0", "N_over_N0")
-
-
-def value(row: dict, name: str) -> tuple[float, float, bool]:
-    """(value, standard error, reliable) of an observable in a combined sweep row (NaN if missing)."""
-    v, se, ok = row.get(name), row.get(f"{name}_se"), row.get(f"{name}_reliable")
-    return (float("nan") if v is None else float(v), float("nan") if se is None else float(se),
-            True if ok is None else bool(ok))
 
 
 def table(rows: dict) -> dict:
