@@ -18,7 +18,7 @@ from pathlib import Path
 
 logger = logging.getLogger(__name__)
 
-__all__ = ["point_dirs", "read_csv", "sweep_rows", "value", "write_table"]
+__all__ = ["point_dirs", "read_csv", "setting", "sweep_rows", "value", "write_table"]
 
 
 def read_csv(path: Path) -> list[dict]:
@@ -97,3 +97,13 @@ def point_dirs(sweep_dir: Path) -> list[tuple[dict, Path]]:
         return []
     rec = json.loads((sweep_dir / "sweep.json").read_text())
     return [(p["values"], sweep_dir / "points" / p["scene_hash"]) for p in rec["points"]]
+
+
+def setting(row: dict, sweep_file: Path, key: str):
+    """``key`` (e.g. "polymer.De") of a sweep row: its axis value, else the sweep file's ``[set]``
+    value, else None (the scene's default)."""
+    if key in row:
+        return row[key]
+    import tomllib
+
+    return tomllib.loads(Path(sweep_file).read_text()).get("set", {}).get(key)
