@@ -1,0 +1,251 @@
+"""The reference study's Fig. 7: FENE dumbbells (b = 40) against Hookean on the coupled helix.
+
+De = 1, γ = 0.05, Gd = 0.0055, 0.055, 0.55 (FENE at Gd = 0.0055 with 4·10⁴ dumbbells,
+``fig7-n40k.toml``: with 10⁴ it ran away at t = 28.9): transients of U/U0 and N/N0 for both spring laws
+with the Oldroyd-B value as a line, their quasi-steady values, and the tr τ_p maps of the FENE
+dumbbells at Gd² = 3·10⁻⁵ and 0.3 (Gd = 0.0055, 0.55) beside the Hookean ones.  FENE points are
+``studies/sweeps/fig7.toml``'s, Hookean ``fig5a.toml``'s and the Oldroyd-B line
+``fig5-oldroyd.toml``'s (log form), all with fig5a.toml's settings::
+
+    python studies/fig7.py --runs results            # runs what is missing (~15 min on 2 cores), then as --report
+    python studies/fig7.py --runs results --report   # tables, figure and checks from disk
+
+Committed: ``studies/results/fig7/`` (``fig7.csv`` the FENE sweep's table, ``transients.csv``
+every 10th step of each run, ``maps.h5``); ``main(full=False)`` draws and checks them.
+
+Checks (physics): at Gd = 0.0055 the dumbbells are small against the flow's length, the local
+Weissenberg number near the filament is λ γ̇ ≈ De R/r_f ≈ 4 (≫ 1/2), and the FENE spring caps the
+extension (tr⟨QQ⟩ < b), so FENE shear-thins: its polymer torque N/N0 − 1 is below the Hookean one
+by more than 3σ.  At Gd = 0.55 the dumbbells span the gradients and are barely stretched, so the
+two spring laws agree within 3σ (a weak check: it holds as long as the error bars are wide).
+"""
+
+# %% [markdown]
+# ## Parameters
+
+# %%
+import argparse
+import csv
+import importlib.util
+import json
+import math
+from pathlib import Path
+from types import SimpleNamespace
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent
+sweeps = {"fene": ROOT / "sweeps" / "fig7.toml", "fene_n40k": ROOT / "sweeps" / "fig7-n40k.toml",
+          "hookean": ROOT / "sweeps" / "fig5a.toml",
+          "oldroyd": ROOT / "sweeps" / "fig5-oldroyd.toml"}
+gds = [0.0055, 0.055, 0.55]  # the transients' Gradient numbers [-]
+map_gds = [0.0055, 0.55]  # the maps' (Gd² = 3e-5 and 0.3) [-]
+every = 10  # transients.csv keeps every 10th step [-]
+runs = Path("results")  # the sweeps' directories: runs/<file stem>/
+tables = ROOT / "results" / "fig7"  # the committed FENE table, transients and maps
+fig5_tables = ROOT / "results" / "fig5"  # the committed Hookean and Oldroyd-B tables (fig5ab.py)
+out = ROOT / "results" / "fig7"
+report_only = False  # True: tables from the points on disk, run nothing
+full = True  # False: the committed tables, figure and checks only
+
+PARAMETERS = ("sweeps", "gds", "map_gds", "every", "runs", "tables", "fig5_tables", "out", "report_only", "full")
+SMALL = {"full": False}
+
+
+def settings(**overrides):
+    from fem_flag.studies import literate
+
+    return literate.settings(globals(), PARAMETERS, overrides)
+
+
+def _fig6():
+    """The structure-map helpers of fig6.py (studies/ is not a package)."""
+    spec = importlib.util.spec_from_file_location("study_fig6", ROOT / "fig6.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+# %% [markdown]
+# ## Run
+
+# %%
+def run(p) -> dict:
+    """Rows of the three sweeps; in a full run also transients.csv and maps.h5 from their points."""
+    from fem_flag.studies.figsweeps import point_dirs, sweep_rows
+
+    common = {"runs": p.runs, "full": p.full, "report_only": p.report_only}
+    rows = sweep_rows({k: p.sweeps[k] for k in ("fene", "fene_n40k")}, tables=p.tables, out=p.out, **common)
+    rows |= sweep_rows({k: p.sweeps[k] for k in ("hookean", "oldroyd")}, tables=p.fig5_tables, out=p.out,
+                       copy=False, **common)
+    if p.full:
+        with (Path(p.out) / "transients.csv").open("w", newline="") as fh:
+            w = csv.writer(fh)
+            w.writerow(["model", "Gd", "t", "U_over_U0", "N_over_N0"])
+            for name in ("hookean", "fene", "fene_n40k"):
+                model = name.split("_")[0]
+                for values, d in point_dirs(Path(p.runs) / Path(p.sweeps[name]).stem):
+                    gd = values["polymer.Gd"]
+                    if not (d / "results.json").exists() or not any(math.isclose(gd, g) for g in p.gds):
+                        continue
+                    s = json.loads((d / "results.json").read_text())["series"]
+                    for k in range(0, len(s["t"]), p.every):
+                        w.writerow([model, gd, s["t"][k], s["U_over_U0"][k], s["N_over_N0"][k]])
+        maps = SimpleNamespace(sweeps={m: p.sweeps[m] for m in ("fene", "fene_n40k", "hookean")}, gds=p.map_gds, runs=p.runs,
+                               tables=p.tables, out=p.out, report_only=True)
+        _fig6().gather(maps)
+    return rows
+
+
+def transients(path: Path) -> dict:
+    """(model, Gd) → {t, U_over_U0, N_over_N0} arrays."""
+    out: dict = {}
+    with path.open(newline="") as fh:
+        for r in csv.DictReader(fh):
+            key = (r["model"], float(r["Gd"]))
+            d = out.setdefault(key, {"t": [], "U_over_U0": [], "N_over_N0": []})
+            for k in d:
+                d[k].append(float(r[k]))
+    return {k: {q: np.array(v) for q, v in d.items()} for k, d in out.items()}
+
+
+# %% [markdown]
+# ## Table
+
+# %%
+OBS = ("U_over_U0", "N_over_N0")
+
+
+def table(p, rows: dict) -> dict:
+    from fem_flag.studies.figsweeps import value
+
+    pts = []
+    for gd in p.gds:
+        pt = {"Gd": gd}
+        for model in ("hookean", "fene"):
+            cand = [r for name in (model, f"{model}_n40k") for r in rows.get(name, []) if math.isclose(r["polymer.Gd"], gd)]
+            r = next((r for r in cand if r["status"] == "done"), cand[0] if cand else None)  # the 4e4 rerun of a runaway
+            pt[f"{model}_status"] = None if r is None else r["status"]
+            for o in OBS:
+                v = value(r, o) if r is not None and r["status"] == "done" else (math.nan, math.nan, False)
+                pt[f"{model}_{o}"], pt[f"{model}_{o}_se"], pt[f"{model}_{o}_reliable"] = v
+            pt[f"{model}_wall_s"] = None if r is None else r.get("wall_seconds")
+            pt[f"{model}_reason"] = None if r is None else r.get("reason")
+        pts.append(pt)
+    ob = rows["oldroyd"][0]
+    return {"points": pts, "oldroyd": {o: value(ob, o)[0] for o in OBS}}
+
+
+def show(t: dict) -> None:
+    ob = t["oldroyd"]
+    print(f"Oldroyd-B (log form): U/U0 = {ob['U_over_U0']:.4f}, N/N0 = {ob['N_over_N0']:.4f}")
+    print(f"{'Gd':>7s} {'N/N0 Hookean':>18s} {'N/N0 FENE b=40':>18s} {'U/U0 Hookean':>18s} {'U/U0 FENE':>18s}")
+    for q in t["points"]:
+        cells = []
+        for o in ("N_over_N0", "U_over_U0"):
+            for m in ("hookean", "fene"):
+                star = "" if q[f"{m}_{o}_reliable"] else "*"
+                cells.append(f"{q[f'{m}_{o}']:.4f} ± {q[f'{m}_{o}_se']:.4f}{star}")
+        print(f"{q['Gd']:7g} " + " ".join(f"{c:>18s}" for c in cells))
+    print("(* fewer than 30 independent samples: the error bar is an underestimate)")
+
+
+# %% [markdown]
+# ## Figure
+
+# %%
+def figure(p, t: dict, tr: dict, maps: dict, path: Path) -> Path:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    f6 = _fig6()
+    fig = plt.figure(figsize=(12, 9.5), constrained_layout=True)
+    sub = fig.subfigures(2, 1, height_ratios=[1, 1.15])
+    top = sub[0].subplots(1, 2)
+    for ax, o, label in zip(top, OBS, ("U/U$_0$", "N/N$_0$")):
+        for i, gd in enumerate(p.gds):
+            for model, ls in (("hookean", "-"), ("fene", "--")):
+                s = tr.get((model, gd))
+                if s is not None:
+                    ax.plot(s["t"], s[o], ls, color=f"C{i}", lw=1,
+                            label=f"{'Hookean' if model == 'hookean' else 'FENE b = 40'}, Gd = {gd:g}")
+        ax.axhline(t["oldroyd"][o], color="k", ls=":", label="Oldroyd-B (Gd → 0)")
+        ax.set_xlabel("t (1/ω)")
+        ax.set_ylabel(label)
+        ax.legend(fontsize=7, ncol=2)
+    sub[0].suptitle("Fig. 7: coupled helix, De = 1, γ = 0.05, r$_f$ = 0.2/k: transients (every "
+                    f"{p.every}th step)", fontsize=10)
+    cells = [(m, gd) for m in ("fene", "hookean") for gd in p.map_gds]
+    axes = sub[1].subplots(1, len(cells))
+    ms = [f6.find(maps, *c) or f6.find(maps, f"{c[0]}_n40k", c[1]) for c in cells]
+    ms = [None if m is None else f6.coarsen(m, 2) for m in ms]
+    vals = np.concatenate([np.where(m["count"] > 0, m["trace"], np.nan).ravel() for m in ms if m is not None] or [np.zeros(1)])
+    lo, hi = np.nanpercentile(vals, [0.5, 99.5])
+    im = None
+    for ax, (model, gd), m in zip(axes, cells, ms):
+        if m is None:
+            ax.text(0.5, 0.5, "not run", ha="center", transform=ax.transAxes)
+        else:
+            v = np.ma.masked_invalid(np.where(m["count"] > 0, m["trace"], np.nan).T)
+            im = ax.pcolormesh(m["edges"], m["edges"], v, cmap="viridis", vmin=lo, vmax=hi)
+            _, _, (g, h, inside) = f6.geometry(m)
+            ax.contour(g, h, inside.T.astype(float), levels=[0.5], colors="w", linewidths=1.0)
+        ax.set_title(f"{'FENE b = 40' if model == 'fene' else 'Hookean'}, Gd² = {gd**2:.2g}", fontsize=9)
+        ax.set_xlim(-2, 2)
+        ax.set_ylim(-2, 2)
+        ax.set_aspect("equal")
+        ax.set_xlabel("y' (1/k)")
+        ax.set_ylabel("z' (1/k)")
+    if im is not None:
+        sub[1].colorbar(im, ax=list(axes), shrink=0.8).set_label("tr τ$_p$ / (η$_p$ω)")
+    sub[1].suptitle("tr τ$_p$ by helical symmetry (mean of the last 50 snapshots, bins 0.1/k)", fontsize=10)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return path
+
+
+# %% [markdown]
+# ## Checks
+
+# %%
+def check(t: dict) -> dict:
+    pts = t["points"]
+    assert all(q[f"{m}_status"] == "done" for q in pts for m in ("hookean", "fene")), pts
+    small, large = pts[0], pts[-1]
+
+    def diff(q):
+        d = q["fene_N_over_N0"] - q["hookean_N_over_N0"]
+        return d, math.hypot(q["fene_N_over_N0_se"], q["hookean_N_over_N0_se"])
+
+    d, s = diff(small)
+    assert d < -3 * s, (small, d, s)  # FENE shear-thins at small Gd
+    D, S = diff(large)
+    assert abs(D) < 3 * S, (large, D, S)  # no difference at large Gd
+    return {"fene_minus_hookean": {"small_Gd": [d, s], "large_Gd": [D, S]}}
+
+
+def main(**overrides) -> dict:
+    p = settings(**overrides)
+    rows = run(p)
+    src = Path(p.out) if p.full else Path(p.tables)
+    t = table(p, rows)
+    show(t)
+    tr = transients(src / "transients.csv")
+    maps = _fig6().load(src / "maps.h5")
+    png = figure(p, t, tr, maps, Path(p.out) / "fig7.png")
+    checks = check(t)
+    from fem_flag.io.results import write_json
+
+    write_json({**t, **checks, "figure": png.name}, Path(p.out) / "fig7.json")
+    return {**t, **checks}
+
+
+if __name__ == "__main__":
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--runs", default="results", help="directory of the sweeps' directories")
+    ap.add_argument("--report", action="store_true", help="tables, figure and checks from disk; run nothing")
+    a = ap.parse_args()
+    main(runs=Path(a.runs), report_only=a.report)

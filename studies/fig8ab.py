@@ -1,0 +1,244 @@
+"""The reference study's Fig. 8a/b: the spheroidal cell body (minor/major semi-axis 0.35) in the
+dilute solution of Hookean dumbbells, two-way coupled.
+
+Torque N/N0 of the body rotating about its axis (x-periodic 4 × 10 × 10 box, De = λ_H Ω = 0.5,
+``studies/sweeps/fig8-rotation.toml``) and drag D/D0 of the body translating along it between
+no-slip walls (12 × 5 × 5 box, De = λ_H U/b = 0.2, the study's Wi = λ_H U/a = 0.57,
+``fig8-translation.toml``), γ = 0.05, against Gd; the Oldroyd-B torque (``fig8-oldroyd.toml``) as
+the Gd → 0 line.  **Gd axis:** the scenes' Gd is in units of the major semi-axis b; the study's
+(and this figure's) is over the minor semi-axis a = 0.35 b, Gd_a = Gd/0.35.  The E. coli body point
+is Gd_a = 0.27 (the study's value for a 1 μm-wide body), on this a/b = 0.35 body as in the study::
+
+    python studies/fig8ab.py --runs results            # runs what is missing (~50 min on 2 cores), then as --report
+    python studies/fig8ab.py --runs results --report   # tables, figure and checks from disk
+
+Settings: h_body 0.1 (3.5 elements across the minor semi-axis; N/N0 and D/D0 are against the same
+mesh's N0 and D0, so the mesh error of the Newtonian values cancels to first order), 2·10⁴
+dumbbells (rotation: seeded in r < 3, where the rotating body's shear rate has fallen to 10⁻³ of
+the surface's; translation: the whole box, with inflow recycling), dt 0.02, t = 40.
+
+The critical Gd (the polymer torque, or drag, falls below 90 % of its plateau, the mean of the two
+smallest Gd; log-log interpolation, 95 % interval from the points' errors) is computed as for the
+flagellum in ``fig5cd.py`` and compared with the flagellum's at De = 0.5 (``fig5cd.json``, Gd over
+1/k).
+
+Checks (physics): the smallest dumbbells reproduce the Oldroyd-B torque within 3 standard errors
+plus 0.1 γ (as in fig5ab.py: the dumbbells' finite size, and the unseeded box outside r = 3); the
+polymer torque and drag fall at large Gd (the largest Gd's N/N0 − 1 and D/D0 − 1 below half the
+smallest's); both stay above the solvent's (N/N0, D/D0 > 1 − 3σ: dumbbells only add stress).
+"""
+
+# %% [markdown]
+# ## Parameters
+
+# %%
+import argparse
+import csv
+import importlib.util
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent
+sweeps = {"rotation": ROOT / "sweeps" / "fig8-rotation.toml", "translation": ROOT / "sweeps" / "fig8-translation.toml",
+          "oldroyd": ROOT / "sweeps" / "fig8-oldroyd.toml"}
+minor = 0.35  # the minor semi-axis a over the major b: the study's Gd_a = Gd / minor [-]
+ecoli_gd_a = 0.27  # the E. coli body's Gd_a (the study's) [-]
+flagellum = ROOT / "results" / "fig5" / "fig5cd.json"  # the flagellum's critical Gd (De 0.5)
+every = 10  # transients.csv keeps every 10th step [-]
+runs = Path("results")
+tables = ROOT / "results" / "fig8"
+out = ROOT / "results" / "fig8"
+report_only = False
+full = True  # False: the committed tables, figure and checks only
+
+PARAMETERS = ("sweeps", "minor", "ecoli_gd_a", "flagellum", "every", "runs", "tables", "out", "report_only", "full")
+SMALL = {"full": False}
+OBS = {"rotation": "N_over_N0", "translation": "D_over_D0"}
+
+
+def settings(**overrides):
+    from fem_flag.studies import literate
+
+    return literate.settings(globals(), PARAMETERS, overrides)
+
+
+def _fig5cd():
+    spec = importlib.util.spec_from_file_location("study_fig5cd", ROOT / "fig5cd.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+# %% [markdown]
+# ## Run
+
+# %%
+def run(p) -> dict:
+    from fem_flag.studies.figsweeps import point_dirs, sweep_rows
+
+    rows = sweep_rows(p.sweeps, runs=p.runs, tables=p.tables, out=p.out, full=p.full, report_only=p.report_only)
+    if p.full:
+        with (Path(p.out) / "transients.csv").open("w", newline="") as fh:
+            w = csv.writer(fh)
+            w.writerow(["motion", "Gd", "t", "ratio"])
+            for motion, o in OBS.items():
+                for values, d in point_dirs(Path(p.runs) / Path(p.sweeps[motion]).stem):
+                    if (d / "results.json").exists():
+                        s = json.loads((d / "results.json").read_text())["series"]
+                        for k in range(0, len(s["t"]), p.every):
+                            w.writerow([motion, values["polymer.Gd"], s["t"][k], s[o][k]])
+    return rows
+
+
+def transients(path: Path) -> dict:
+    out: dict = {}
+    with path.open(newline="") as fh:
+        for r in csv.DictReader(fh):
+            d = out.setdefault((r["motion"], float(r["Gd"])), {"t": [], "ratio": []})
+            d["t"].append(float(r["t"]))
+            d["ratio"].append(float(r["ratio"]))
+    return {k: {q: np.array(v) for q, v in d.items()} for k, d in out.items()}
+
+
+# %% [markdown]
+# ## Table
+
+# %%
+def table(p, rows: dict) -> dict:
+    from fem_flag.studies.figsweeps import setting, value
+
+    c5 = _fig5cd()
+    t: dict = {}
+    for motion, o in OBS.items():
+        pts = []
+        for r in sorted(rows[motion], key=lambda r: r["polymer.Gd"]):
+            gd = r["polymer.Gd"]
+            pt = {"Gd": gd, "Gd_a": gd / p.minor, "status": r["status"], "reason": r.get("reason"),
+                  "wall_s": r.get("wall_seconds")}
+            if r["status"] == "done":
+                v, se, ok = value(r, o)
+                g = setting(r, p.sweeps[motion], "polymer.gamma")
+                pt |= {"ratio": v, "ratio_se": se, "ratio_reliable": ok,
+                       "y": (v - 1) / g, "y_se": se / g, "y_reliable": ok}
+            pts.append(pt)
+        law = c5.law([dict(q, Gd=q["Gd_a"]) for q in pts], fit_from=math.inf)  # plateau and critical Gd_a only
+        t[motion] = {"points": pts, "critical": {k: law[k] for k in ("plateau", "plateau_se", "Gd_c", "Gd_c_95") if k in law}}
+    ob = rows["oldroyd"][0]
+    t["oldroyd"] = {"N_over_N0": value(ob, "N_over_N0")[0], "De": setting(ob, p.sweeps["oldroyd"], "polymer.De")}
+    fl = json.loads(Path(p.flagellum).read_text())["laws"] if Path(p.flagellum).exists() else {}
+    t["flagellum_Gd_c"] = {de: lw.get("Gd_c") for de, lw in fl.items()}
+    return t
+
+
+def show(t: dict) -> None:
+    print(f"Oldroyd-B spheroid, De {t['oldroyd']['De']:g}: N/N0 = {t['oldroyd']['N_over_N0']:.4f}")
+    for motion, name in (("rotation", "N/N0"), ("translation", "D/D0")):
+        print(f"\n{motion}: {'Gd (b)':>8s} {'Gd_a':>7s} {name:>20s}  wall s")
+        for q in t[motion]["points"]:
+            if q["status"] != "done":
+                print(f"{'':10s}{q['Gd']:8.4g} {q['Gd_a']:7.3g} {q['status']}: {q['reason']}")
+                continue
+            star = "" if q["ratio_reliable"] else "*"
+            print(f"{'':10s}{q['Gd']:8.4g} {q['Gd_a']:7.3g} {q['ratio']:.4f} ± {q['ratio_se']:.4f}{star:1s}  {q['wall_s']:.0f}")
+        c = t[motion]["critical"]
+        if "Gd_c" in c:
+            print(f"  plateau (polymer {name} − 1)/γ = {c['plateau']:.3f} ± {c['plateau_se']:.3f}; critical Gd_a "
+                  f"{c['Gd_c']:.3g} (95 %: {c['Gd_c_95'][0]:.3g}–{c['Gd_c_95'][1]:.3g})")
+    print(f"\nflagellum's critical Gd (1/k units, fig5cd.json): {t['flagellum_Gd_c']}")
+    print("(* fewer than 30 independent samples: the error bar is an underestimate)")
+
+
+# %% [markdown]
+# ## Figure
+
+# %%
+def figure(p, t: dict, tr: dict, path: Path) -> Path:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(2, 2, figsize=(11, 8), constrained_layout=True)
+    for col, (motion, name) in enumerate((("rotation", "N/N$_0$ (torque)"), ("translation", "D/D$_0$ (drag)"))):
+        ax = axes[0, col]
+        gds = sorted({gd for (m, gd) in tr if m == motion})
+        for i, gd in enumerate(gds):
+            s = tr[(motion, gd)]
+            ax.plot(s["t"], s["ratio"], color=plt.cm.viridis(i / max(1, len(gds) - 1)), lw=0.8,
+                    label=f"Gd$_a$ = {gd / p.minor:.3g}")
+        ax.set_xlabel("t (1/Ω)" if motion == "rotation" else "t (b/U)")
+        ax.set_ylabel(name)
+        ax.set_title(f"(a) {motion}: transients (every {p.every}th step)", fontsize=9)
+        ax.legend(fontsize=7, ncol=2)
+        ax = axes[1, col]
+        pts = [q for q in t[motion]["points"] if q["status"] == "done"]
+        for reliable in (True, False):
+            sel = [q for q in pts if q["ratio_reliable"] == reliable]
+            if sel:
+                ax.errorbar([q["Gd_a"] for q in sel], [q["ratio"] for q in sel], yerr=[q["ratio_se"] for q in sel],
+                            fmt="o", color="C0", mfc="C0" if reliable else "white", capsize=3,
+                            label="Hookean dumbbells" + ("" if reliable else " (n$_{eff}$ < 30)"))
+        ax.plot([q["Gd_a"] for q in pts], [q["ratio"] for q in pts], "-", color="C0", lw=0.7)
+        ec = [q for q in pts if math.isclose(q["Gd_a"], p.ecoli_gd_a, rel_tol=1e-3)]
+        if ec:
+            ax.errorbar([ec[0]["Gd_a"]], [ec[0]["ratio"]], yerr=[ec[0]["ratio_se"]], fmt="s", color="k", capsize=3,
+                        label=f"E. coli body, Gd$_a$ = {p.ecoli_gd_a:g}")
+        if motion == "rotation":
+            ax.axhline(t["oldroyd"]["N_over_N0"], color="C1", ls="--", label="Oldroyd-B (Gd → 0)")
+        c = t[motion]["critical"]
+        if "Gd_c" in c:
+            ax.axvline(c["Gd_c"], color="grey", ls=":", label=f"critical Gd$_a$ ≈ {c['Gd_c']:.2g} (90 % of plateau)")
+        ax.axhline(1.0, color="k", lw=0.8, label="Newtonian solvent")
+        if pts:
+            ax.set_xscale("log")
+        ax.set_xlabel("Gd$_a$ = $\\sqrt{3k_BT/H}$ / a (dumbbell size over the minor semi-axis)")
+        ax.set_ylabel(name)
+        de = "De = λΩ = 0.5" if motion == "rotation" else "Wi = λU/a = 0.57"
+        ax.set_title(f"(b) {motion}, {de}, γ = 0.05; mean ± standard error", fontsize=9)
+        ax.legend(fontsize=7)
+    fig.suptitle("Fig. 8a/b: spheroidal cell body (a/b = 0.35), coupled Hookean dumbbells", fontsize=11)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+# %% [markdown]
+# ## Checks
+
+# %%
+def check(t: dict) -> None:
+    g = 0.05
+    for motion in OBS:
+        pts = [q for q in t[motion]["points"] if q["status"] == "done"]
+        assert len(pts) == len(t[motion]["points"]) and len(pts) >= 6, t[motion]["points"]
+        small, large = pts[0], pts[-1]
+        assert large["ratio"] - 1 < 0.5 * (small["ratio"] - 1), (motion, small, large)  # falls at large Gd
+        assert all(q["ratio"] > 1 - 3 * q["ratio_se"] for q in pts), motion  # dumbbells only add stress
+    small = t["rotation"]["points"][0]
+    assert abs(small["ratio"] - t["oldroyd"]["N_over_N0"]) < 3 * small["ratio_se"] + 0.1 * g, (small, t["oldroyd"])
+
+
+def main(**overrides) -> dict:
+    p = settings(**overrides)
+    rows = run(p)
+    src = Path(p.out) if p.full else Path(p.tables)
+    t = table(p, rows)
+    show(t)
+    png = figure(p, t, transients(src / "transients.csv"), Path(p.out) / "fig8ab.png")
+    check(t)
+    from fem_flag.io.results import write_json
+
+    write_json({**t, "figure": png.name}, Path(p.out) / "fig8ab.json")
+    return t
+
+
+if __name__ == "__main__":
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--runs", default="results", help="directory of the sweeps' directories")
+    ap.add_argument("--report", action="store_true", help="tables, figure and checks from disk; run nothing")
+    a = ap.parse_args()
+    main(runs=Path(a.runs), report_only=a.report)
