@@ -32,7 +32,8 @@ def small_run(name: str, tmp_path, **extra) -> dict:
         settings["cache_dir"] = tmp_path / "meshes"
     if "out_root" in mod.PARAMETERS:  # the folder of the results a full run commits
         settings["out_root"] = tmp_path / "out"
-    if name in ("bd_vs_oldroyd", "sheet_oldroyd", "pictures", "u_convergence", "fig5ab", "fig5cd"):  # out: a directory
+    if name in ("bd_vs_oldroyd", "sheet_oldroyd", "pictures", "u_convergence", "fig4", "fig5ab", "fig5cd", "fig6",
+                "fig7", "fig8ab"):  # out: a directory
         settings["out"] = tmp_path / "out"
     return mod.main(**settings)
 
@@ -113,6 +114,26 @@ def check_fig5ab(r, tmp_path):
 def check_fig5cd(r, tmp_path):
     assert len(r["curves"]) == 3 and all("alpha" in lw for lw in r["laws"].values())
     assert (tmp_path / "out" / "fig5cd.png").stat().st_size > 0
+
+
+def check_fig4(r, tmp_path):
+    assert len(r["points"]) >= 5 and r["oldroyd_polymer_torque_over_gamma"]
+    assert (tmp_path / "out" / "fig4.png").stat().st_size > 0
+
+
+def check_fig6(r, tmp_path):
+    assert {row["sweep"] for row in r["rows"]} >= {"de1", "mesh"} and "density_deficit" in r
+    assert (tmp_path / "out" / "fig6.png").stat().st_size > 0
+
+
+def check_fig7(r, tmp_path):
+    assert len(r["points"]) == 3 and "fene_minus_hookean" in r
+    assert (tmp_path / "out" / "fig7.png").stat().st_size > 0
+
+
+def check_fig8ab(r, tmp_path):
+    assert len(r["rotation"]["points"]) >= 6 and len(r["translation"]["points"]) >= 6
+    assert (tmp_path / "out" / "fig8ab.png").stat().st_size > 0
 
 
 def check_tradeoff_fronts(r, tmp_path):
