@@ -10,25 +10,36 @@ resistance matrix per wavelength, F = â U − b̂ ω, N = −b̂ U + d̂ ω (fo
 η = 1).  Confinement: a periodic filament carrying a net axial force has no unbounded limit (the
 Stokes paradox of a line force): the mobility M = R⁻¹ grows with the box only in its U–F entry,
 by ln(L₂/L₁)/(2π P) (P the pitch; the axial flow of a line force f in a duct is
-f ln(ρ_c/ρ)/(2π η), ρ_c = 0.5902 L the square's conformal radius).  The Run cell measures that
+f ln(ρ_c/ρ)/(2π η), ρ_c = 0.5394 L the square's conformal radius).  The Run cell measures that
 law (a check) and replaces the box's cut-off ρ_c by that of a finite flagellum of ``turns``
 wavelengths: a line force of length ℓ = turns·P drags the fluid along it on average by
 f (ln(ℓ/ρ) + ln 2 − 3/2)/(2π η), i.e. ρ_c = 2 e^(−3/2) ℓ.  The study adds independent flagella
 (n_w = the total number of wavelengths on 3-5 flagella of 2-4 wavelengths), so the cut-off is a
 single flagellum's (3 wavelengths; 2 and 4 give the band) and the coefficients stay ∝ n_w.
 
-Filament radius.  The study's r_f = 0.01 µm is 0.025/k (E. coli) and 0.020/k (V. cholerae);
-a conforming mesh there costs ~10⁶ cells.  We solve at r_f = 0.2, 0.1, 0.05 (h_body = r_f/2) and
-extrapolate the local mobility in ln r_f (slender-body theory: the mobility is affine in ln r_f,
-up to O((r_f/R_h)²) terms), with the quadratic-in-ln r_f fit through the three radii as the
-uncertainty.
+Filament radius.  The study's r_f = 0.01 µm is 0.025/k (E. coli) and 0.020/k (V. cholerae; the
+study gives no r_f for it, E. coli's is used).  We solve at r_f = 0.2, 0.1, 0.05 (h_body = r_f/2)
+and extrapolate the local mobility as m0 + m1 ln r_f + m2 r_f² (slender-body theory's log and its
+O(r_f²) finite-radius terms); fits quadratic and linear in ln r_f give the spread.  One direct
+solve at E. coli's r_f (h_body = r_f/2: 86 s, 3.6 GB peak, measured) checks the extrapolation
+(â, b̂, d̂ within 0.1, 0.2, 1.0 %).
 
 Body.  The spheroid translating along its axis between no-slip walls (open x ends; box
 12×5×5 µm and 24×10×10 µm) and rotating about it in an x-periodic box (4×10×10 and 8×20×20 µm):
 wall corrections go as 1/L for the drag and as 1/L³ for the torque, removed by Richardson
-extrapolation in the two boxes.
+extrapolation in the two boxes.  The motor law (A, B) is the study's E. coli one for both cells.
 
-    python studies/fig8c.py              # the FEM solves (~10 min on 2 shared cores), tables, figure, checks
+What the force balance decides.  â and b̂ alone depend on the far-field cut-off; the force-free
+combinations U/ω = b̂/â and d̂ − b̂²/â do not, and are compared with slender-body (Lighthill) RFT
+within its O(1/ln(λ/r_f)) error; the study's Gray–Hancock d̂ is far too low.  The argmax of U from
+the linear force/torque/motor balance (no closed form) equals the corrected Eq. 30 and differs
+from that of the printed Eq. 29 (B/(â0Λ)).  The study reads V. cholerae's motility as reduced
+(Λ_c < 1), which is what the printed formula's argmax gives (0.51 with the study's coefficients);
+the force balance gives Λ_c = 1.20 (RFT) and 1.16 (FEM), gains of 0.8 % and 0.5 % before the speed
+falls (the table's "gain" column).
+
+    python studies/fig8c.py              # the 27 FEM solves (measured 17 min beside 2 other jobs on 2 cores), tables, figure, checks
+    python studies/fig8c.py --resume     # only the solves missing from results/fig8c/solves.csv
     python studies/fig8c.py --report     # tables, figure and checks from the committed solves (seconds)
 
 From a test or a notebook: ``main(**SMALL)`` is the report (committed ``solves.csv``).
@@ -80,6 +91,10 @@ body_h_levels = [0.16, 0.08 * math.sqrt(2), 0.08]
 n_ws = [6, 10, 14, 20]  # E. coli wavelengths n_w [-]
 n_w_vc = 3  # V. cholerae's single flagellum [-]
 lam_min, lam_max, n_lam = 1.0, 6.0, 101  # Λ grid of the curves [-]
+# flagella solved also at the study's own r_f (E. coli: 0.0251/k, h_body 0.0126: 86 s, 3.6 GB peak,
+# measured), to check the extrapolation in r_f
+validate = ["ecoli"]
+resume = False  # True: keep the solves already in out/solves.csv, run only the missing ones
 cache_dir = None  # mesh cache directory; None: the package default
 tables = ROOT / "results" / "fig8c"  # the committed solves.csv read when full is False
 out = ROOT / "results" / "fig8c"  # where solves.csv, coefficients.csv, curves.csv, fig8c.json/png go
@@ -87,11 +102,23 @@ full = True  # True: run the FEM solves; False: read tables/solves.csv and run T
 
 PARAMETERS = ("helices", "turns_band", "radii", "h_ratio", "h_far", "boxes", "h_levels", "bodies",
               "body_h_ratio", "translation_boxes", "rotation_boxes", "body_h_levels", "n_ws", "n_w_vc",
-              "lam_min", "lam_max", "n_lam", "cache_dir", "tables", "out", "full")
+              "lam_min", "lam_max", "n_lam", "validate", "resume", "cache_dir", "tables", "out", "full")
 # small settings (tests): the committed solves through the Table, Figure and Checks cells (seconds)
 SMALL = {"full": False}
 
-RHO_SQUARE = math.gamma(0.25) ** 2 / (4 * math.pi**1.5)  # conformal radius of a unit square at its centre
+
+def square_conformal_radius(rho: float = 0.01, n_terms: int = 20000) -> float:
+    """Conformal radius of the unit square seen from its centre [side lengths]: ρ_c = ρ exp(2π G), G the
+    Dirichlet Green's function of −∇² at distance ρ from the source (its sine series in x, exact in y);
+    0.53935 (the O(ρ²) remainder is below 1e-6 at ρ = 0.01)."""
+    k = np.pi * np.arange(1, n_terms + 1)
+    a, b = 0.5 * k, (0.5 - rho) * k  # sinh(a) sinh(b) / sinh(k) in exponentials that cannot overflow
+    g = np.sum(np.sin(0.5 * k) ** 2 / k * (np.exp(a + b - k) - np.exp(a - b - k) - np.exp(b - a - k)
+                                           + np.exp(-a - b - k)) / (1 - np.exp(-2 * k)))
+    return rho * math.exp(2 * math.pi * g)
+
+
+RHO_SQUARE = square_conformal_radius()  # a square duct of side L is, for a line force at its centre, a tube of radius 0.5394 L
 END_FACTOR = 2 * math.exp(-1.5)  # ρ_c = END_FACTOR · ℓ for a line force of length ℓ (module doc)
 
 
@@ -103,10 +130,12 @@ def settings(**overrides) -> SimpleNamespace:
 # %% [markdown]
 # ## Run
 # Every FEM solve is one row of ``solves.csv``: the helix's â, b̂, d̂ per wavelength [1/k, 1/k²,
-# 1/k³] or the body's drag [µm] and torque [µm³] (η = 1, unit speed and rate).
+# 1/k³] or the body's drag [µm] and torque [µm³] (η = 1, unit speed and rate), its wall time [s]
+# (meshing included) and peak memory [GB]; each runs in its own process.
 
 # %%
-FIELDS = ("kind", "organism", "r_f", "h_body", "box", "a", "b", "d", "drag", "torque", "reciprocity", "seconds")
+FIELDS = ("kind", "organism", "r_f", "h_body", "box", "a", "b", "d", "drag", "torque", "reciprocity", "seconds",
+          "peak_GB")
 
 
 def helix_scene(phi_over_pi: float, r_f: float, h_body: float, side: float, h_far_: float):
@@ -125,54 +154,80 @@ def body_scene(motion: str, axes: tuple, box: list, h_body: float):
                                          mesh={"h_body": h_body})
 
 
+def _fresh(scene, cache_dir) -> dict:
+    """Run a scene in its own spawned process (its own peak memory: successive solves in one process
+    were seen to keep ~20 GB resident); the flattened observables, wall time and peak memory."""
+    from concurrent.futures import ProcessPoolExecutor
+    from multiprocessing import get_context
+
+    from fem_flag.studies.tradeoff import _measure
+
+    with ProcessPoolExecutor(1, mp_context=get_context("spawn")) as pool:
+        return pool.submit(_measure, scene.model_dump(mode="json", exclude_unset=True), cache_dir).result()
+
+
 def solve_helix(organism: str, r_f: float, h_body: float, side: float, p) -> dict:
     """One no-slip-wall resistance solve of the helix (a row of ``solves.csv``)."""
-    from fem_flag.runner import run
-
     t0 = time.perf_counter()
-    o = run(helix_scene(p.helices[organism]["pitch_angle"], r_f, h_body, side, p.h_far),
-            cache_dir=p.cache_dir).observables
-    res = o["resistance"]
-    return {"kind": "helix", "organism": organism, "r_f": r_f, "h_body": h_body, "box": side, **res,
-            "reciprocity": o["reciprocity_error"], "seconds": time.perf_counter() - t0}
+    m = _fresh(helix_scene(p.helices[organism]["pitch_angle"], r_f, h_body, side, p.h_far), p.cache_dir)
+    o = m["observables"]
+    return {"kind": "helix", "organism": organism, "r_f": r_f, "h_body": h_body, "box": side,
+            **{k: o[f"resistance.{k}"] for k in "abd"}, "reciprocity": o["reciprocity_error"],
+            "seconds": time.perf_counter() - t0, "peak_GB": m["peak_memory_bytes"] / 1e9}
 
 
 def solve_body(organism: str, motion: str, box: list, h_body: float, p) -> dict:
     """One spheroid solve: the drag of unit translation or the torque of unit rotation."""
-    from fem_flag.runner import run
-
     t0 = time.perf_counter()
-    o = run(body_scene(motion, p.bodies[organism], box, h_body), cache_dir=p.cache_dir).observables
+    m = _fresh(body_scene(motion, p.bodies[organism], box, h_body), p.cache_dir)
     key = "drag" if motion == "translation" else "torque"
     return {"kind": f"body-{motion}", "organism": organism, "h_body": h_body, "box": "x".join(f"{v:g}" for v in box),
-            key: o[key], "seconds": time.perf_counter() - t0}
+            key: m["observables"][key], "seconds": time.perf_counter() - t0, "peak_GB": m["peak_memory_bytes"] / 1e9}
 
 
 def run_solves(p) -> list[dict]:
+    """Every solve of the study; with ``p.resume`` the rows already in ``out/solves.csv`` are kept."""
+    done = read_rows(Path(p.out) / "solves.csv") if p.resume and (Path(p.out) / "solves.csv").exists() else []
     rows = []
 
-    def add(row):  # the table is rewritten after every solve: an interrupted run keeps what it did
+    def add(kind, org, solve, r_f=None, h=None, box=None):  # the table is rewritten after every solve
+        for r in done:
+            if (r["kind"] == kind and r["organism"] == org and math.isclose(r["h_body"], h)
+                    and (r_f is None or math.isclose(r["r_f"], r_f))
+                    and (r["box"] == box if isinstance(box, str) else math.isclose(r["box"], box))):
+                rows.append(r)
+                return
+        row = solve()
         rows.append(row)
         write_rows(rows, Path(p.out) / "solves.csv")
         print("  ".join(f"{k}={row[k]:.6g}" if isinstance(row[k], float) else f"{k}={row[k]}"
                         for k in FIELDS if k in row), flush=True)
 
+    def helix(org, r_f, h, side):
+        add("helix", org, lambda: solve_helix(org, r_f, h, side, p), r_f, h, side)
+
+    def body(org, motion, box, h):
+        add(f"body-{motion}", org, lambda: solve_body(org, motion, box, h, p), None, h,
+            "x".join(f"{v:g}" for v in box))
+
     for org in p.helices:
         for r_f in p.radii:
             for side in p.boxes:
-                add(solve_helix(org, r_f, p.h_ratio * r_f, side, p))
+                helix(org, r_f, p.h_ratio * r_f, side)
         for h in p.h_levels:
             if not math.isclose(h, p.h_ratio * p.radii[0]):
-                add(solve_helix(org, p.radii[0], h, p.boxes[0], p))
-    for org, (major, minor) in p.bodies.items():
-        h = p.body_h_ratio * minor
+                helix(org, p.radii[0], h, p.boxes[0])
+    for org, (_, minor) in p.bodies.items():
         for box in p.translation_boxes:
-            add(solve_body(org, "translation", box, h, p))
+            body(org, "translation", box, p.body_h_ratio * minor)
         for box in p.rotation_boxes:
-            add(solve_body(org, "rotation", box, h, p))
+            body(org, "rotation", box, p.body_h_ratio * minor)
     for h in p.body_h_levels:
         if not math.isclose(h, p.body_h_ratio * p.bodies["ecoli"][1]):
-            add(solve_body("ecoli", "rotation", p.rotation_boxes[0], h, p))
+            body("ecoli", "rotation", p.rotation_boxes[0], h)
+    for org in p.validate:  # the study's own r_f, directly: a check of the extrapolation in r_f
+        r_star = p.helices[org]["r_f_um"] / p.helices[org]["unit_um"]
+        helix(org, r_star, p.h_ratio * r_star, max(p.boxes))
     return rows
 
 
@@ -290,6 +345,12 @@ def helix_analysis(rows: list[dict], org: str, p) -> dict:
     for theory, name in (("gray-hancock", "rft"), ("lighthill", "lighthill")):
         c = rft.resistance_coefficients(phi, g["r_f_um"], k=1 / unit, theory=theory)
         sets[name] = {"a": c["a"], "b": c["b"], "d": c["d"]}
+    direct = [r for (rf, box), r in prod.items() if math.isclose(rf, r_star, rel_tol=1e-6) and box == L2]
+    validation = None
+    if direct:  # the study's r_f solved directly: the extrapolation's check
+        Md = mobility(direct[0]) - E_UU * math.log(RHO_SQUARE * L2) / (2 * math.pi * P)
+        validation = {"direct": at(Md, g["turns"]), "seconds": direct[0]["seconds"]}
+        validation["rel_diff"] = {k: validation["direct"][k] / sets["fem"][k] - 1 for k in "abd"}
     force_free = {k: {"U_over_omega": c["b"] / c["a"], "torque": c["d"] - c["b"] ** 2 / c["a"]}
                   for k, c in sets.items()}  # µm/rad and µm³ (η = 1): independent of M_UU, i.e. of the cut-off
     conv = {}
@@ -305,7 +366,7 @@ def helix_analysis(rows: list[dict], org: str, p) -> dict:
     return {"pitch": P, "unit_um": unit, "r_star": r_star, "box_law": box_law, "slope": slope.tolist(),
             "sbt_slope": (-sbt_slope(g["pitch_angle"])).tolist(), "local": {r: local[r].tolist() for r in p.radii},
             "m_r2": m_r2.tolist(), "m_quad": m_quad.tolist(), "m_lin": m_lin.tolist(), "sets": sets, "convergence": conv,
-            "force_free": force_free,
+            "force_free": force_free, "validation": validation,
             "seconds": sum(r["seconds"] for r in rows)}
 
 
@@ -399,6 +460,10 @@ def show(t: dict, p) -> None:
         for name, c in h["sets"].items():
             ff = h["force_free"][name]
             print(f"  {name:24s} {c['a']:9.4f} {c['b']:9.5f} {c['d']:9.5f} {ff['U_over_omega']:9.5f} {ff['torque']:9.5f}")
+        if h["validation"]:
+            v, c = h["validation"], h["validation"]["direct"]
+            print(f"  {'direct at study r_f':24s} {c['a']:9.4f} {c['b']:9.5f} {c['d']:9.5f}   (vs fem: "
+                  + ", ".join(f"{k} {v['rel_diff'][k]:+.2%}" for k in "abd") + f"; {v['seconds']:.0f} s)")
     for org, b in t["body"].items():
         print(f"\n{org} body {p.bodies[org]} µm: â0 boxes {np.round(b['a0_boxes'], 4).tolist()} -> FEM {b['a0_fem']:.4f} "
               f"| exact {b['a0_exact']:.4f} ({b['a0_fem'] / b['a0_exact'] - 1:+.2%}) | slender {b['a0_slender']:.4f} µm")
@@ -451,7 +516,8 @@ def write_tables(t: dict, p) -> None:
                                          for (org, n, lab), c in t["cases"].items()},
                "gain_at_Lambda_c": {f"{org}_nw{n}_{lab}": c["gain_at_Lambda_c"] for (org, n, lab), c in t["cases"].items()},
                "U1_um_per_s": {f"{org}_nw{n}_{lab}": 1e3 * c["U"][0] for (org, n, lab), c in t["cases"].items()},
-               "helix": {org: {k: h[k] for k in ("pitch", "unit_um", "r_star", "box_law", "sets", "force_free", "convergence",
+               "helix": {org: {k: h[k] for k in ("pitch", "unit_um", "r_star", "box_law", "sets", "force_free", "validation",
+                                                 "convergence",
                                                  "slope", "sbt_slope", "seconds")} for org, h in t["helix"].items()},
                "body": t["body"]}
     (o / "fig8c.json").write_text(json.dumps(summary, indent=1, default=float) + "\n")
@@ -467,7 +533,7 @@ def figure(t: dict, p) -> Path:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, ax = plt.subplots(figsize=(6.4, 4.8))
+    fig, ax = plt.subplots(figsize=(9.0, 4.8))
     colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
     keys = [(org, n) for org, n, lab in t["cases"] if lab == "fem"]
     for i, (org, n) in enumerate(keys):
@@ -477,11 +543,15 @@ def figure(t: dict, p) -> Path:
             c = t["cases"][(org, n, lab)]
             ax.plot(c["lams"], c["U"] / c["U"][0], ls, color=col,
                     label=f"{name}, {'FEM' if lab == 'fem' else 'RFT'} (Λ_c = {c['Lambda_c']:.2f})")
+            if c["Lambda_c"] > c["lams"][0]:  # the maximum, where it lies on the curve (Λ ≥ 1)
+                ax.plot(c["Lambda_c"], 1 + c["gain_at_Lambda_c"], "o" if lab == "fem" else "s", color=col,
+                        mfc=col if lab == "fem" else "none", ms=4)
     ax.axhline(1, color="0.7", lw=0.8)
     ax.set_xlabel("Λ = η_c / η_s  [-]")
     ax.set_ylabel("U(Λ) / U(Λ = 1)  [-]")
-    ax.set_title("Fig. 8c: corrected Eq. 29, FEM (solid) vs RFT + slender body (dashed)", fontsize=9)
-    ax.legend(fontsize=6.5, ncol=2, loc="lower left")
+    ax.set_title("Fig. 8c: corrected Eq. 29; FEM coefficients (solid, ●) vs RFT + slender body (dashed, □); "
+                 "markers at Λ_c", fontsize=9)
+    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0), frameon=False)
     Path(p.out).mkdir(parents=True, exist_ok=True)
     path = Path(p.out) / "fig8c.png"
     fig.tight_layout()
@@ -495,6 +565,8 @@ def figure(t: dict, p) -> Path:
 
 # %%
 def checks(rows: list[dict], t: dict, p) -> None:
+    # the square duct's cut-off: its Green's-function series converged (another ρ, ten times the terms)
+    assert abs(square_conformal_radius(0.003, 200000) / RHO_SQUARE - 1) < 1e-6, RHO_SQUARE
     for r in rows:
         if r["kind"] == "helix":
             # held rotation's x-force = unit translation's torque (symmetric resistance matrix): the direct
@@ -525,6 +597,13 @@ def checks(rows: list[dict], t: dict, p) -> None:
                 continue
             assert 1.4 < c["order"] < 2.6, (org, k, c)
             assert abs(c["production_rel_error"]) < 0.02, (org, k, c)
+        if h["validation"]:
+            # the extrapolation in r_f against the direct solve at the study's r_f: within the spread of the
+            # three fits (quadratic vs linear in ln r_f) plus 1 %, twice the production mesh error of d̂ (0.6 %,
+            # measured at r_f = 0.2 with the same h/r_f)
+            for k in "abd":
+                spread = abs(h["sets"]["fem_quadratic_log"][k] - h["sets"]["fem_linear_log"][k]) / h["sets"]["fem"][k]
+                assert abs(h["validation"]["rel_diff"][k]) < spread + 0.01, (org, k, h["validation"], spread)
         # FEM vs slender-body (Lighthill) RFT within that theory's own O(1/ln(λ/r_f)) error, on what does not
         # depend on the far-field cut-off (M_UU): the force-free thrust ratio U/ω = b̂/â and torque d̂ − b̂²/â;
         # â and b̂ themselves move with the cut-off (the turns band) and are compared in the table only
@@ -591,9 +670,10 @@ def main(**overrides) -> dict:
 def parse_args(argv=None) -> dict:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--report", action="store_true", help="read the committed solves.csv, run no solve")
+    ap.add_argument("--resume", action="store_true", help="keep the solves in OUT/solves.csv, run the missing ones")
     ap.add_argument("--out", default=None, help="directory for the tables and the figure")
     a = ap.parse_args(argv)
-    kw = {"full": not a.report}
+    kw = {"full": not a.report, "resume": a.resume}
     if a.out:
         kw["out"] = Path(a.out)
     return kw
