@@ -32,7 +32,7 @@ def small_run(name: str, tmp_path, **extra) -> dict:
         settings["cache_dir"] = tmp_path / "meshes"
     if "out_root" in mod.PARAMETERS:  # the folder of the results a full run commits
         settings["out_root"] = tmp_path / "out"
-    if name in ("bd_vs_oldroyd", "sheet_oldroyd", "pictures", "u_convergence", "fig5ab", "fig5cd"):  # out: a directory
+    if name in ("bd_vs_oldroyd", "sheet_oldroyd", "pictures", "u_convergence", "fig5ab", "fig5cd", "fig8c"):  # out: a directory
         settings["out"] = tmp_path / "out"
     return mod.main(**settings)
 
@@ -115,6 +115,18 @@ def check_fig5cd(r, tmp_path):
     assert (tmp_path / "out" / "fig5cd.png").stat().st_size > 0
 
 
+def check_fig8c(r, tmp_path):
+    # the committed FEM solves through the Table, Figure and Checks cells
+    cases = r["cases"]
+    for org, n_w in [("ecoli", n) for n in (6, 10, 14, 20)] + [("vcholerae", 3)]:
+        for lab in ("rft", "fem"):
+            c = cases[(org, n_w, lab)]
+            assert math.isfinite(c["Lambda_c"]) and np.all(c["U"] > 0)
+    assert cases[("ecoli", 6, "fem")]["Lambda_c"] < 1 < cases[("ecoli", 20, "fem")]["Lambda_c"]
+    for name in ("fig8c.png", "coefficients.csv", "curves.csv", "fig8c.json"):
+        assert (tmp_path / "out" / name).stat().st_size > 0
+
+
 def check_tradeoff_fronts(r, tmp_path):
     (t,) = r.values()
     assert {row["knob"] for row in t["rows"]} >= {"h_body", "growth", "h_far", "penalty", "solver"}
@@ -152,3 +164,29 @@ def test_study_script_small_run(name, tmp_path):
         pytest.importorskip("sympy")
     r = small_run(name, tmp_path)
     CHECKS[name](r, tmp_path)
+
+
+def test_fig8c_report_from_committed_solves(tmp_path):
+    # fast: Fig. 8c's tables, figure and checks from the committed FEM solves (seconds)
+    check_fig8c(small_run("fig8c", tmp_path), tmp_path)
+
+
+@pytest.mark.slow
+def test_fig8c_recomputes_committed_solves(tmp_path):
+    # one helix resistance solve and one body drag solve of the committed table, redone: equal within
+    # 1 %, five times the measured discretization error of those meshes (0.2 %), since gmsh's meshes of
+    # the same settings differ between machines at that level (~10 s)
+    mod = load("fig8c")
+    p = mod.settings(cache_dir=tmp_path / "meshes")
+    rows = mod.read_rows(p.tables / "solves.csv")
+    ref = next(r for r in rows if r["kind"] == "helix" and r["organism"] == "ecoli" and r["r_f"] == p.radii[0]
+           and r["h_body"] == p.h_ratio * p.radii[0] and r["box"] == min(p.boxes))
+    new = mod.solve_helix("ecoli", ref["r_f"], ref["h_body"], ref["box"], p)
+    for k in "abd":
+        assert abs(new[k] / ref[k] - 1) < 0.01, (k, new[k], ref[k])
+    box = p.translation_boxes[0]
+    h = p.body_h_ratio * p.bodies["ecoli"][1]
+    ref = next(r for r in rows if r["kind"] == "body-translation" and r["organism"] == "ecoli"
+           and r["box"] == "x".join(f"{v:g}" for v in box))
+    new = mod.solve_body("ecoli", "translation", box, h, p)
+    assert abs(new["drag"] / ref["drag"] - 1) < 0.01, (new["drag"], ref["drag"])
