@@ -200,6 +200,7 @@ def run_solves(p) -> list[dict]:
         row = solve()
         rows.append(row)
         write_rows(rows, Path(p.out) / "solves.csv")
+        logger.info("solve %d done: %s %s, %.1f s, %.2f GB", len(rows), kind, org, row["seconds"], row["peak_GB"])
         print("  ".join(f"{k}={row[k]:.6g}" if isinstance(row[k], float) else f"{k}={row[k]}"
                         for k in FIELDS if k in row), flush=True)
 
