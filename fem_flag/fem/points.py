@@ -51,6 +51,7 @@ __all__ = [
     "bounce_spheroid",
     "bounce_helix",
     "helix_boundary",
+    "bounce_sheet",
 ]
 
 
@@ -385,3 +386,21 @@ def helix_boundary(points, r_f: float, alpha: float, R: float, lo, hi, out=None)
         raise ValueError("helix_boundary needs lo, hi of (y, z) with hi > lo")
     K.helix_boundary(x, float(alpha), float(R), float(r_f), float(width), lo, hi, out)
     return out
+
+
+def bounce_sheet(points, amplitude: float, thickness: float):
+    """Bounce-back from the swimming sheet |y − b sin x| < d/2 (b = ``amplitude``, d = ``thickness``,
+    units 1/k): a point inside is mirrored in the tangent at the closest point of the nearer
+    surface y = b sin x ± d/2, i.e. moved by 2 δ n (δ its depth, n the outward normal there).
+    Acts on columns 0 (x) and 1 (y); further columns (a dumbbell's z) are copied.
+    Returns (new points, hit mask)."""
+    if not (thickness > 0 and amplitude >= 0 and amplitude * thickness < 1.0):
+        raise ValueError(f"bounce_sheet needs thickness > 0, amplitude >= 0 and amplitude*thickness < 1 "
+                         f"(amplitude={amplitude}, thickness={thickness})")
+    x = _as_points(points)
+    if x.shape[1] < 2:
+        raise ValueError(f"bounce_sheet needs points with at least (x, y), got shape {x.shape}")
+    out = np.empty_like(x)
+    hit = np.empty(x.shape[0], dtype=np.bool_)
+    K.bounce_sheet(x, float(amplitude), 0.5 * float(thickness), out, hit)
+    return out, hit

@@ -7,8 +7,8 @@ barycentric and bucket helpers that numba inlines, and the numerical core keeps 
 Point location (uniform background grid of cell buckets + barycentric test, warm start by a
 neighbour walk), P1/P2 evaluation of scalar/vector nodal fields and of their gradients at points,
 spreading (the exact transpose of evaluation), periodic wrap, minimum-image connector, mirror
-reflection at lateral box faces, and the paper's "2 d n" bounce-back from a spheroid and from a
-helical tube.
+reflection at lateral box faces, and the paper's "2 d n" bounce-back from a spheroid, from a
+helical tube and from the 2-D swimming sheet.
 
 Conventions
 -----------
@@ -700,3 +700,69 @@ def helix_boundary(points, alpha, R, r_f, width, lo, hi, out):
         out[i, 0] = x
         out[i, 1] = _reflect_coord(y, lo[0], hi[0])
         out[i, 2] = _reflect_coord(z, lo[1], hi[1])
+
+
+# --------------------------------------------------------------------------------------------
+# Bounce-back from the swimming sheet |y − b sin x| < h (2-D scene; acts on x, y of each point)
+# --------------------------------------------------------------------------------------------
+@njit(cache=True, inline="always")
+def _sheet_closest(x, y, b, yoff):
+    """Parameter t of the closest point (t, b sin t + yoff) of the curve to (x, y): the root of
+    φ(t) = (t − x) + (b sin t + yoff − y) b cos t next to t = x by Newton from t = x (|b| < 1 and
+    points within the sheet's half-thickness of it: φ' = 1 + b² cos² t − (b sin t + yoff − y) b sin t
+    > 0 near the root), safeguarded to the bracket [x − |b|·r, x + |b|·r], r = |y − b sin x − yoff|."""
+    r = abs(y - b * np.sin(x) - yoff)
+    lo = x - abs(b) * r - 1e-300
+    hi = x + abs(b) * r + 1e-300
+    t = x
+    for _ in range(50):
+        st = np.sin(t)
+        ct = np.cos(t)
+        e = b * st + yoff - y
+        g = (t - x) + e * b * ct
+        dg = 1.0 + b * b * ct * ct - e * b * st
+        if g > 0.0:
+            hi = min(hi, t)
+        elif g < 0.0:
+            lo = max(lo, t)
+        else:
+            break
+        tn = t - g / dg if dg > 0.0 else 0.5 * (lo + hi)
+        if not (tn >= lo and tn <= hi):
+            tn = 0.5 * (lo + hi)
+        if abs(tn - t) <= 1e-15 * (1.0 + abs(t)):
+            t = tn
+            break
+        t = tn
+    return t
+
+
+@njit(cache=True, parallel=True)
+def bounce_sheet(points, b, h, out, hit):
+    """Bounce-back from the sheet |y − b sin x| < h (axes 0 and 1 of ``points``, other columns
+    copied): a point inside is mirrored in the tangent at the closest point c of the nearer surface
+    y = b sin x ± h (sign of y − b sin x), x → 2c − x = x + 2 d n (d its depth, n the outward
+    normal at c), the rule of :func:`bounce_spheroid`.  ``hit[i]`` is set for points that were
+    inside.  A mirrored point that is still inside (only for a depth beyond the surface's radius of
+    curvature, never for h·b < 1/2) is mirrored vertically instead (y → 2(b sin x ± h) − y)."""
+    n, dim = points.shape
+    for i in prange(n):
+        for k in range(dim):
+            out[i, k] = points[i, k]
+        x = points[i, 0]
+        y = points[i, 1]
+        e = y - b * np.sin(x)
+        hit[i] = abs(e) < h
+        if not hit[i]:
+            continue
+        sgn = 1.0 if e >= 0.0 else -1.0
+        t = _sheet_closest(x, y, b, sgn * h)
+        cx = t
+        cy = b * np.sin(t) + sgn * h
+        nx = 2.0 * cx - x
+        ny = 2.0 * cy - y
+        if abs(ny - b * np.sin(nx)) < h:
+            nx = x
+            ny = 2.0 * (b * np.sin(x) + sgn * h) - y
+        out[i, 0] = nx
+        out[i, 1] = ny
