@@ -164,7 +164,8 @@ class MeshStructure:
         for k, (i, j) in enumerate(_SYM):
             vals[:, 1 + k] = QF[:, i, j]
         vals[:, 7] = qt * ft - qr * fr
-        loc = self.evaluator.locate(np.ascontiguousarray(rc, dtype=np.float64), cells_hint=self._cells)
+        loc = self.evaluator.locate(np.ascontiguousarray(rc[:, : self.evaluator.dim], dtype=np.float64),
+                                    cells_hint=self._cells)  # a planar (2-D) mesh sees (x, y)
         self._cells = loc.cells
         self.sums += self.evaluator.spread(vals, loc, basis_kind="P1", allow_outside=True)
         self.snapshots += 1

@@ -364,6 +364,50 @@ class OldroydBSolver:
         self.p_r = x[dim * nu :]
         self.timings["stokes_solve"] += time.perf_counter() - t0
 
+    def load_responses(self, loads: list) -> list[tuple[np.ndarray, float | None]]:
+        """The flow driven by each extra momentum load alone, from one multi-right-hand-side back-solve.
+
+        Linear responses: zero body and wall velocity, zero polymer stress, and (with
+        ``force_free_boundaries``) the walls' W that makes the body's force vanish again; the flow
+        of the current state plus a load is ``u + response`` (the equations are linear in the
+        load at given τ).  Used by two-way coupled particles (:mod:`fem_flag.polymer.sheet_coupled`).
+
+        Parameters
+        ----------
+        loads : list of ndarray (dim, n_P2dofs)
+            Loads ∫ f·φ on the full (unmerged) P2 DOFs, force on the fluid (η_s ω/k in 2-D per
+            unit depth); merged onto the periodic DOFs here (the transpose of :attr:`u`'s map).
+
+        Returns
+        -------
+        list of (ndarray (dim, n_P2dofs), float or None)
+            Velocity on the full P2 DOFs and the force-free wall velocity W (None without
+            ``force_free_boundaries``).
+        """
+        dim, nu, m = self.dim, self.nu, self._momentum
+        if not loads:
+            return []
+        rhs = np.zeros((m.free.size, len(loads)), order="F")
+        for j, L in enumerate(loads):
+            L = np.asarray(L, dtype=float)
+            if L.shape != (dim, self.Pu.shape[0]):
+                raise ValueError(f"load {j} has shape {L.shape}, expected ({dim}, {self.Pu.shape[0]})")
+            red = (self._PuT @ L.T).T
+            b = np.concatenate([red[i] for i in range(dim)] + [np.zeros(self.np_)])
+            rhs[:, j] = b[m.free]
+        xf = m.factor.solve(rhs).reshape(m.free.size, len(loads))
+        out = []
+        for j in range(len(loads)):
+            x = np.zeros(self._S.shape[0])
+            x[m.free] = xf[:, j]
+            W = None
+            if self._ff is not None:
+                a = self._ff["axis"]
+                W = -(float(np.sum(self.Mbr @ x[a * nu:(a + 1) * nu])) / self.penalty) / self._ff["F1"]
+                x = x + W * self._ff["x1"]
+            out.append(((self.Pu @ x[: dim * nu].reshape(dim, nu).T).T, W))
+        return out
+
     def _project_gradient(self, u_r: np.ndarray) -> np.ndarray:
         """G = L2 projection of ∇u onto the stress space, (dim, dim, ns)."""
         t0 = time.perf_counter()
