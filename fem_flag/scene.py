@@ -22,7 +22,7 @@ Stable keys (more may be added, unknown keys are errors)::
     box = [4.0, 10.0, 10.0]            # [Lx, Ly, Lz]
     outer = "box" | "tube"             # tube: coaxial cylinder of radius Ly/2
     motion = "rotation" | "translation"
-    # sheet (2-D, one wavelength 2π/k, frame of the wave; Newtonian or Oldroyd-B)
+    # sheet (2-D, one wavelength 2π/k, frame of the wave; Newtonian, Oldroyd-B or dumbbells)
     amplitude = 0.2                    # b k
     thickness = 0.0628                 # d k (default 0.02π)
     half_height = 6.283                # walls at y = ±H (1/k; default 2π)
@@ -405,7 +405,14 @@ class Scene(_Strict):
             raise ValueError("output.fields_every: a Newtonian scene has no time loop to write fields from")
         if self.geometry.kind == "sheet":
             if self.polymer.model in ("hookean", "fene"):
-                raise ValueError(f"polymer.model = {self.polymer.model!r}: sheet scenes take 'none' or 'oldroyd-b'")
+                ps, g = self.polymer, self.geometry
+                if ps.control_variate or ps.iterations != 1:
+                    raise ValueError("polymer: sheet dumbbells take iterations = 1 and no control_variate")
+                if self.time is None:
+                    raise ValueError(f"time: polymer.model = {ps.model!r} needs [time] dt and t_end")
+                if not g.amplitude + g.thickness < ps.region_radius <= g.half_height:
+                    raise ValueError(f"polymer.region_radius = {ps.region_radius} must be in (b + d, half_height] "
+                                     f"= ({g.amplitude + g.thickness:.4g}, {g.half_height:.4g}] (the seeded band |y| < it)")
             if "lateral_boundary" in self.flow.model_fields_set or "solver" in self.flow.model_fields_set:
                 raise ValueError("flow: sheet scenes have no-slip walls moving at the force-free speed and a direct "
                                  "2-D solve; only flow.penalty applies")

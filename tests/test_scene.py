@@ -103,7 +103,7 @@ POLY_BAD = [
       "polymer": {"model": "oldroyd-b", "De": 1.0}, "time": {"dt": 0.1, "t_end": 1.0}}, "motion = 'rotation'"),
     ({"geometry": HELIX, "polymer": {"model": "hookean", "De": 1.0, "Gd": 0.5, "log_conformation": True}},
      "oldroyd-b' only"),
-    ({"geometry": {"kind": "sheet"}, "polymer": {"model": "hookean", "De": 1.0, "Gd": 0.5}}, "'none' or 'oldroyd-b'"),
+    ({"geometry": {"kind": "sheet"}, "polymer": {"model": "hookean", "De": 1.0, "Gd": 0.5}}, "needs [time]"),
     ({"geometry": {"kind": "sheet"}, "flow": {"lateral_boundary": "no-slip"}}, "only flow.penalty"),
     ({"geometry": {"kind": "sheet", "half_height": 0.5}}, "geometry.half_height"),
     ({"geometry": {"kind": "sheet", "amplitude": -0.1}}, "geometry.amplitude"),

@@ -123,3 +123,26 @@ def test_rejects_unsupported_settings(coarse):
         SheetDumbbells(newt, B, D, H, _params(control_variate=True))
     with pytest.raises(ValueError, match="region_radius"):
         SheetDumbbells(newt, B, D, H, _params(region_radius=1.0))
+
+
+def _sheet_scene(**polymer):
+    from fem_flag.scene import scene_from_dict
+
+    p = {"model": "hookean", "De": 1.0, "Gd": 0.089, "gamma": 1.0, "dumbbells": 1000, "region_radius": 2.5}
+    p.update(polymer)
+    return scene_from_dict({"geometry": {"kind": "sheet", "amplitude": B}, "mesh": {"h_body": 0.06, "h_far": 0.6},
+                            "polymer": p, "time": {"dt": 0.01, "t_end": 0.1}})
+
+
+def test_sheet_dumbbell_scene_runs_and_validates():
+    from fem_flag import run
+
+    r = run(_sheet_scene())
+    o = r.observables
+    assert {"U_N", "U", "U_se", "U_over_U_N", "U_over_U_N_se"} <= set(o)
+    assert o["U_over_U_N"] == pytest.approx(o["U"] / o["U_N"], rel=1e-12)
+    assert r.series["t"].size == 10 and r.fields["tau_p_trace"].shape == (r.body_mesh.mesh.p.shape[1],)
+    for bad, needle in (({"iterations": 2}, "iterations"), ({"control_variate": True}, "control_variate"),
+                        ({"region_radius": 1.0}, "region_radius"), ({"region_radius": 7.0}, "region_radius")):
+        with pytest.raises(ValueError, match=needle):
+            _sheet_scene(**bad)

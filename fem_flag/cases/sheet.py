@@ -9,7 +9,8 @@ relative to the far fluid (against the wave).  η_s = 1.
 
 Newtonian scenes report U_N against Taylor's series for these kinematics
 (:func:`fem_flag.analytic.sheet.taylor_speed`); Oldroyd-B scenes the time-marched U(t) from rest and
-U/U_N against Lauga's small-amplitude law.  The force-free walls are a feature of the library
+U/U_N against Lauga's small-amplitude law; dumbbell scenes (``hookean``, ``fene``) the two-way
+coupled U(t) of :mod:`fem_flag.polymer.sheet_coupled` and its quasi-steady U/U_N with standard errors.  The force-free walls are a feature of the library
 Oldroyd-B solver, so the Newtonian sheet is that solver with η_p = 0 (its momentum operator is the
 one Stokes assembly of :mod:`fem_flag.fem.stokes`).
 """
@@ -98,6 +99,37 @@ class SheetCase(Case):
                            extra={"lauga_ratio": lauga_ratio(ps.De, ps.gamma)},
                            mesh_info=self._mesh_info(bm, sol),
                            solver_info={"kind": SOLVER_INFO, "penalty": scene.flow.penalty})
+
+    def dumbbells(self, scene, bm, timings: dict, maps: int = 20):
+        """The two-way coupled dumbbell sheet (:func:`fem_flag.polymer.sheet_coupled.run_sheet_dumbbells`)
+        as a :class:`~fem_flag.models.base.ModelOutput`: observables U_N, U, U_over_U_N with their
+        standard errors (autocorrelation time, second half of the run), the series, and the
+        time-averaged τ_xx + τ_yy (η_s ω) and density maps of ``maps`` snapshots as vertex fields."""
+        from fem_flag.models.base import ModelOutput
+        from fem_flag.models.dumbbells import params_from_scene
+        from fem_flag.polymer.sheet_coupled import run_sheet_dumbbells
+
+        g = scene.geometry
+        newt, obs = self._newtonian(scene, bm, timings)
+        t0 = time.perf_counter()
+        res = run_sheet_dumbbells(newt, g.amplitude, g.thickness, g.half_height, params_from_scene(scene), maps=maps)
+        timings["time_loop"] = time.perf_counter() - t0
+        qs = res["quasi_steady"]
+        for k in ("U", "U_over_U_N"):
+            obs[k] = qs[k]["mean"]
+            obs[k + "_se"] = qs[k]["se"]
+            if qs[k]["se"] is None:
+                obs[k + "_se_reason"] = qs[k]["se_reason"]
+            if not qs[k]["reliable"]:
+                obs.setdefault("unreliable_errors", []).append(k)
+        obs["averaging_window"] = qs["window"]
+        fields = {"u": newt.u, "p": newt.p}
+        if "maps" in res:
+            fields.update(tau_p_trace=res["maps"]["tau_p_xy_trace"], polymer_density=res["maps"]["polymer_density"])
+        polymer = {k: res[k] for k in ("params", "weight", "diagnostics", "quasi_steady", "timings")}
+        return ModelOutput(observables=obs, fields=fields, mesh_info=self._mesh_info(bm, newt),
+                           solver_info={"kind": SOLVER_INFO, "penalty": scene.flow.penalty},
+                           series=res["series"], polymer=polymer)
 
     def view(self, scene, bm) -> dict:
         g = scene.geometry

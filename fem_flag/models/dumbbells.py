@@ -280,6 +280,10 @@ class DumbbellModel:
     name = "dumbbells"
 
     def run(self, scene, case, bm, timings: dict, operations=(), restart: dict | None = None) -> ModelOutput:
+        if case.kind == "sheet":  # the 2-D sheet has its own loop (fem_flag.polymer.sheet_coupled)
+            if restart is not None:
+                raise ValueError("restart: sheet dumbbell runs have no checkpoints (they are minutes long)")
+            return case.dumbbells(scene, bm, timings)
         params = params_from_scene(scene)
         setup = case.coupled_setup(scene, bm, solver_kind=scene.flow.solver, region_radius=params.region_radius)
         timings.update({k: v for k, v in setup.info["timings"].items() if k != "mesh"})

@@ -75,6 +75,9 @@ class SheetDumbbells:
         ``model`` 'hookean' or 'fene', De, Gd, γ, N, seed, dt, t_end, ``region_radius`` = the
         seeded half-height Y (clipped to H), ``self_exclusion``; ``iterations`` must be 1 and
         ``control_variate`` False.
+    groups : int
+        Self-exclusion groups G (with ``params.self_exclusion``): each is advected by the base flow
+        plus G/(G − 1) × the other groups' responses.
 
     Attributes
     ----------
@@ -86,7 +89,8 @@ class SheetDumbbells:
         Newtonian swimming speed of this mesh (ω/k).
     """
 
-    def __init__(self, solver, amplitude: float, thickness: float, half_height: float, params: PolymerParams):
+    def __init__(self, solver, amplitude: float, thickness: float, half_height: float, params: PolymerParams,
+                 groups: int = 2):
         if not isinstance(params, PolymerParams):
             raise TypeError("params must be a PolymerParams")
         if params.iterations != 1:
@@ -115,7 +119,10 @@ class SheetDumbbells:
         self.u_base = solver.u.copy()
         self.U_N = float(solver.free_velocity)
         n = params.dumbbells
-        self.edges = [0, n // 2, n] if (params.self_exclusion and n >= 2) else [0, n]
+        G = min(int(groups), n) if params.self_exclusion else 1
+        if G < 1 or (params.self_exclusion and G < 2 and n >= 2):
+            raise ValueError(f"groups = {groups}: self-exclusion needs at least 2 groups")
+        self.edges = [int(e) for e in np.linspace(0, n, G + 1).round()]
         self.timings = {k: 0.0 for k in ("locate", "evaluate", "spread", "solve", "integrate", "boundary")}
         self.diagnostics = {"fene_clips": 0, "redrawn_straddling": 0}
 
