@@ -146,3 +146,43 @@ def test_sheet_dumbbell_scene_runs_and_validates():
                         ({"region_radius": 1.0}, "region_radius"), ({"region_radius": 7.0}, "region_radius")):
         with pytest.raises(ValueError, match=needle):
             _sheet_scene(**bad)
+
+
+@pytest.mark.slow
+def test_one_way_dumbbell_stress_matches_oldroyd_b_away_from_the_sheet():
+    """Dumbbells in the Newtonian sheet flow (one-way: independent dumbbells) against the Oldroyd-B
+    stress at γ = 0.01 (its feedback on the flow is 1 % of the stress change), both from rest to
+    t = 1 at De = 1, compared at the dumbbells' mid-points in bands 0.2 < ±(y − b sin x) < 1.5.
+
+    Tolerance per band: 4 standard errors of the band mean (the dumbbells are independent) plus
+    0.03 |τ| (model error: the Euler–Maruyama bias O(dτ) = 1 % of the stress, the Oldroyd-B
+    feedback 1 %, its P1 stress evaluated at points ~0.5 %).  Measured (N = 10⁵): tr τ 0.4865 /
+    0.4496, 0.3468 / 0.3467, 0.2353 / 0.2275 (BD / OB) on the upper side.  Closer to the sheet,
+    within one dumbbell size (|Q| ≈ Gd = 0.089), the wall confines the connectors and the two
+    differ by O(1) (measured in 0.03–0.1: −0.32 against +0.54): asserted too, so that a change
+    of that finite-size layer is seen."""
+    sm = sheet_mesh(amplitude=B, thickness=D, half_height=H, h_body=0.05, h_far=0.4, growth=0.3)
+    newt = sheet_solver(_scene(), sm.mesh)
+    p = _params(dumbbells=60000, t_end=1.0, seed=5)
+    eng = SheetDumbbells(newt, B, D, H, p, feedback=False)
+    rng = np.random.default_rng(5)
+    rc, Q = eng.initial_state(rng)
+    cells = [None, None]
+    for k in range(p.n_steps):
+        eng.step(rc, Q, cells, rng, k)
+    ob = sheet_solver(_scene(), sm.mesh, eta_p=0.01, lam=1.0)
+    while (h := ob.next_step(1.0, 0.05)) is not None:
+        ob.step(h)
+    loc = eng.evaluator.locate(np.ascontiguousarray(rc[:, :2]))
+    tau = ob.tau / 0.01  # per unit γ: units η_p ω, as the dumbbells' (Q F − δ)/De
+    ob_tr = eng.evaluator.evaluate(tau[0, 0] + tau[1, 1], loc, "P1")
+    bd_tr = (Q[:, 0] ** 2 + Q[:, 1] ** 2 - 2.0) / p.De
+    off = rc[:, 1] - B * np.sin(rc[:, 0])
+    for side in (1.0, -1.0):
+        for lo, hi in ((0.2, 0.4), (0.4, 0.8), (0.8, 1.5)):
+            sel = (side * off > lo) & (side * off < hi)
+            se = bd_tr[sel].std(ddof=1) / math.sqrt(sel.sum())
+            ref = ob_tr[sel].mean()
+            assert abs(bd_tr[sel].mean() - ref) <= 4 * se + 0.03 * abs(ref), (side, lo, hi)
+        near = (side * off > 0.03) & (side * off < 0.1)
+        assert ob_tr[near].mean() - bd_tr[near].mean() > 0.3  # the confined layer

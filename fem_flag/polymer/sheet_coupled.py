@@ -78,6 +78,9 @@ class SheetDumbbells:
     groups : int
         Self-exclusion groups G (with ``params.self_exclusion``): each is advected by the base flow
         plus G/(G − 1) × the other groups' responses.
+    feedback : bool
+        False: the dumbbells are advected by the Newtonian flow alone (one-way coupling, the
+        γ → 0 limit of their dynamics; independent dumbbells), U still from their loads.
 
     Attributes
     ----------
@@ -90,7 +93,7 @@ class SheetDumbbells:
     """
 
     def __init__(self, solver, amplitude: float, thickness: float, half_height: float, params: PolymerParams,
-                 groups: int = 2):
+                 groups: int = 2, feedback: bool = True):
         if not isinstance(params, PolymerParams):
             raise TypeError("params must be a PolymerParams")
         if params.iterations != 1:
@@ -100,7 +103,7 @@ class SheetDumbbells:
             raise ValueError("polymer.control_variate: not available on the sheet")
         if solver.eta_p != 0 or solver.free_velocity is None:
             raise ValueError("the sheet's dumbbells need the force-free Newtonian sheet solver (eta_p = 0)")
-        self.sol, self.params = solver, params
+        self.sol, self.params, self.feedback = solver, params, bool(feedback)
         self.b_amp, self.d, self.H = float(amplitude), float(thickness), float(half_height)
         self.Y = min(float(params.region_radius), self.H)
         if not self.Y > self.b_amp + self.d:
@@ -206,6 +209,8 @@ class SheetDumbbells:
         resp = self.sol.load_responses(loads)
         self.timings["solve"] += time.perf_counter() - t0
         U = self.U_N + sum(r[1] for r in resp)
+        if not self.feedback:
+            return U, [self.u_base] * len(resp)
         if len(resp) == 1:
             return U, [self.u_base + resp[0][0]]
         G = len(resp)
