@@ -32,7 +32,7 @@ def small_run(name: str, tmp_path, **extra) -> dict:
         settings["cache_dir"] = tmp_path / "meshes"
     if "out_root" in mod.PARAMETERS:  # the folder of the results a full run commits
         settings["out_root"] = tmp_path / "out"
-    if name in ("bd_vs_oldroyd", "sheet_oldroyd", "pictures", "u_convergence", "fig5ab", "fig5cd"):  # out: a directory
+    if name in ("bd_vs_oldroyd", "sheet_oldroyd", "pictures", "u_convergence", "fig3", "fig5ab", "fig5cd"):  # out: a directory
         settings["out"] = tmp_path / "out"
     return mod.main(**settings)
 
@@ -102,6 +102,12 @@ def check_bd_vs_oldroyd(r, tmp_path):
     assert "BD_blowup" not in row and row["OB"]["N_over_N0"] > 1
     assert (tmp_path / "out" / "bd_vs_oldroyd.json").stat().st_size > 0
     assert (tmp_path / "out" / "transients.png").stat().st_size > 0
+
+
+def check_fig3(r, tmp_path):
+    # the committed tables through the script's Table, Figure and Checks cells
+    assert len(r["oldroyd"]) >= 3 and len(r["bd"]) == len(r["oldroyd"])
+    assert (tmp_path / "out" / "fig3ab.png").stat().st_size > 0
 
 
 def check_fig5ab(r, tmp_path):

@@ -104,7 +104,7 @@ class SheetCase(Case):
         """The two-way coupled dumbbell sheet (:func:`fem_flag.polymer.sheet_coupled.run_sheet_dumbbells`)
         as a :class:`~fem_flag.models.base.ModelOutput`: observables U_N, U, U_over_U_N with their
         standard errors (autocorrelation time, second half of the run), the series, and the
-        time-averaged τ_xx + τ_yy (η_s ω) and density maps of ``maps`` snapshots as vertex fields."""
+        time-averaged τ_xx + τ_yy (by η_p ω, as the Oldroyd-B ``tau_p_trace``) and density maps of ``maps`` snapshots as vertex fields."""
         from fem_flag.models.base import ModelOutput
         from fem_flag.models.dumbbells import params_from_scene
         from fem_flag.polymer.sheet_coupled import run_sheet_dumbbells

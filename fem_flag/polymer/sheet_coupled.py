@@ -35,6 +35,22 @@ sheet (:func:`fem_flag.fem.points.bounce_sheet`), mirror at the walls y = ±H, x
 The noise comes from the run's numpy Generator (PCG64, ``seed``), drawn in dumbbell order: the
 run is reproducible and independent of the numba thread count.  No control variate, no
 checkpoints (the sheet runs are minutes long).
+
+Measured (b k = 0.4π, d k = 0.02π, Gd = 0.089, γ = 1, De = 1, h_body = 0.05)
+---------------------------------------------------------------------------
+* Away from the sheet the dumbbells are the Oldroyd-B fluid: one-way (``feedback=False``, 10⁵
+  dumbbells, t = λ) their τ_xx + τ_yy in the bands 0.2–0.4, 0.4–0.8, 0.8–1.5 above the sheet is
+  0.487, 0.347, 0.235 against the Oldroyd-B 0.450, 0.347, 0.228 (tests/test_sheet_coupled.py).
+* Within one dumbbell size of the sheet (0.03–0.1) the bounce-back confines the connectors:
+  −0.32 against +0.54.  That layer loads the sheet directly, and the one-way U/U_N falls about
+  twice as fast as the Oldroyd-B sheet's at small γ (0.883 against 0.937 at t = λ, 0.746
+  against 0.870 at t = 1.5 λ), with Gd = 0.02 as with 0.089 (0.892 at t = λ, noisier).
+* Self-exclusion halves make the two-way runs unstable: pairs of dumbbells of different halves
+  in the thin cells by the sheet (d/3 across) stretch each other through twice their point-force
+  flows; U/U_N ran away at t = 4.5 λ (2·10⁴ dumbbells), 6.5 λ (5·10⁴) at De = 1 and 7 λ at
+  De = 0.1 (2·10⁴).  Without self-exclusion the runs are stable but each dumbbell feels its
+  own regularised force pair: V̂·Q̂/|Q̂|² = −0.06 to −0.22 per unit connector at 2·10⁴ dumbbells
+  (against the spring's −1/2; ∝ 1/N), an extra relaxation.
 """
 
 from __future__ import annotations
@@ -301,8 +317,9 @@ def run_sheet_dumbbells(solver, amplitude: float, thickness: float, half_height:
         ``series`` (``t``, ``U`` (ω/k), ``U_over_U_N``; at the start of each step), ``quasi_steady``
         (:func:`fem_flag.stats.quasi_steady` over the second half: mean, autocorrelation-time se,
         n_eff), ``U_N``, ``weight``, ``timings`` (s), ``diagnostics``, ``params``, and with
-        ``maps`` the vertex fields ``tau_p_xy_trace`` (τ_xx + τ_yy, units η_s ω = γ × the
-        MeshStructure's η_p ω normalisation) and ``polymer_density``.
+        ``maps`` the vertex fields ``tau_p_xy_trace`` (τ_xx + τ_yy by η_p ω, the normalisation of
+        :class:`~fem_flag.polymer.stress.MeshStructure` and of the Oldroyd-B ``tau_p_trace``) and
+        ``polymer_density``.
     """
     t_start = time.perf_counter()
     eng = SheetDumbbells(solver, amplitude, thickness, half_height, params)
@@ -326,7 +343,7 @@ def run_sheet_dumbbells(solver, amplitude: float, thickness: float, half_height:
            "timings": {**eng.timings, "total": time.perf_counter() - t_start}, "diagnostics": dict(eng.diagnostics)}
     if snap is not None and snap.snapshots:
         f = snap.fields()
-        out["maps"] = {"tau_p_xy_trace": params.gamma * (f["tau_p"][:, 0] + f["tau_p"][:, 1]),
+        out["maps"] = {"tau_p_xy_trace": f["tau_p"][:, 0] + f["tau_p"][:, 1],
                        "polymer_density": f["polymer_density"], "snapshots": snap.snapshots}
     logger.info("sheet dumbbells: %d steps of %d, U/U_N = %.4g in %.1f s", n, params.dumbbells,
                 out["quasi_steady"]["U_over_U_N"]["mean"], out["timings"]["total"])
