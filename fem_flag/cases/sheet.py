@@ -106,7 +106,7 @@ class SheetCase(Case):
         standard errors (autocorrelation time, second half of the run), the series, and the
         time-averaged τ_xx + τ_yy (by η_p ω, as the Oldroyd-B ``tau_p_trace``) and density maps of ``maps`` snapshots as vertex fields."""
         from fem_flag.models.base import ModelOutput
-        from fem_flag.models.dumbbells import params_from_scene
+        from fem_flag.models.dumbbells import params_from_scene, quasi_steady_observables
         from fem_flag.polymer.sheet_coupled import run_sheet_dumbbells
 
         g = scene.geometry
@@ -114,15 +114,7 @@ class SheetCase(Case):
         t0 = time.perf_counter()
         res = run_sheet_dumbbells(newt, g.amplitude, g.thickness, g.half_height, params_from_scene(scene), maps=maps)
         timings["time_loop"] = time.perf_counter() - t0
-        qs = res["quasi_steady"]
-        for k in ("U", "U_over_U_N"):
-            obs[k] = qs[k]["mean"]
-            obs[k + "_se"] = qs[k]["se"]
-            if qs[k]["se"] is None:
-                obs[k + "_se_reason"] = qs[k]["se_reason"]
-            if not qs[k]["reliable"]:
-                obs.setdefault("unreliable_errors", []).append(k)
-        obs["averaging_window"] = qs["window"]
+        obs = quasi_steady_observables(res["quasi_steady"], obs, (("U", "U"), ("U_over_U_N", "U_over_U_N")))
         fields = {"u": newt.u, "p": newt.p}
         if "maps" in res:
             fields.update(tau_p_trace=res["maps"]["tau_p_xy_trace"], polymer_density=res["maps"]["polymer_density"])

@@ -314,9 +314,14 @@ class DumbbellModel:
 
 def observables(res: CoupledResult) -> dict:
     """The Newtonian reference and the quasi-steady means with their standard errors."""
-    qs = res.quasi_steady
-    obs = dict(res.newtonian)
-    for key, name in REPORTED:
+    return quasi_steady_observables(res.quasi_steady, dict(res.newtonian), REPORTED)
+
+
+def quasi_steady_observables(qs: dict, obs: dict, reported=REPORTED) -> dict:
+    """``obs`` with the quasi-steady means of ``qs`` (:func:`fem_flag.stats.quasi_steady`) added:
+    for each (series key, name) of ``reported`` present, ``name``, ``name_se`` (and its reason
+    when None), ``unreliable_errors`` (fewer than 30 effective samples) and the window."""
+    for key, name in reported:
         if key in qs:
             obs[name] = qs[key]["mean"]
             obs[name + "_se"] = qs[key]["se"]
