@@ -213,19 +213,24 @@ def figures(t: dict, tr: list[dict], mp: dict, out: Path) -> dict:
     fig.savefig(files["fig3ab"], dpi=120)
     plt.close(fig)
     if mp:
-        keys = sorted(mp, key=lambda k: (k[1], k[0] != "oldroyd"))
-        fig, axes = plt.subplots(len(keys), 1, figsize=(7, 2.2 * len(keys)), constrained_layout=True)
-        for ax, k in zip(np.atleast_1d(axes), keys):
-            pts, tri, v = mp[k]
-            v = np.where(np.isfinite(v), v, 0.0)
-            lim = np.nanpercentile(np.abs(v), 99.5)
-            im = ax.tripcolor(pts[:, 0], pts[:, 1], tri, v, shading="gouraud", cmap="viridis", vmin=min(0, v.min()),
-                              vmax=lim)
-            ax.set_ylim(-2.5, 2.5)
-            ax.set_aspect("equal")
-            ax.set_title(f"({'Oldroyd-B' if k[0] == 'oldroyd' else 'dumbbells'}) De = {k[1]:g}: tr τ$_p$ (by η$_p$ω)",
-                         fontsize=9)
-            fig.colorbar(im, ax=ax, shrink=0.8)
+        des = sorted({k[1] for k in mp})
+        fig, axes = plt.subplots(len(des), 2, figsize=(11, 2.6 * len(des)), constrained_layout=True, squeeze=False)
+        for row, de in zip(axes, des):
+            vals = [mp[k][2] for k in (("oldroyd", de), ("bd", de)) if k in mp]
+            hi = max(np.nanpercentile(np.abs(v[np.isfinite(v)]), 99.5) for v in vals)
+            lo = min(0.0, min(np.nanmin(v) for v in vals))
+            for ax, name in zip(row, ("oldroyd", "bd")):
+                if (name, de) not in mp:
+                    ax.set_axis_off()
+                    continue
+                pts, tri, v = mp[(name, de)]
+                im = ax.tripcolor(pts[:, 0], pts[:, 1], tri, np.where(np.isfinite(v), v, lo), shading="gouraud",
+                                  cmap="viridis", vmin=lo, vmax=hi)
+                ax.set_ylim(-2.5, 2.5)
+                ax.set_aspect("equal")
+                ax.set_title(f"{'Oldroyd-B (end of run)' if name == 'oldroyd' else 'dumbbells (2nd half)'}, "
+                             f"De = {de:g}: tr τ$_p$ by η$_p$ω", fontsize=9)
+            fig.colorbar(im, ax=list(row), shrink=0.9)
         files["fig3c"] = out / "fig3c.png"
         fig.savefig(files["fig3c"], dpi=110)
         plt.close(fig)
