@@ -100,28 +100,25 @@ class SheetCase(Case):
                            mesh_info=self._mesh_info(bm, sol),
                            solver_info={"kind": SOLVER_INFO, "penalty": scene.flow.penalty})
 
-    def dumbbells(self, scene, bm, timings: dict, maps: int = 20):
-        """The two-way coupled dumbbell sheet (:func:`fem_flag.polymer.sheet_coupled.run_sheet_dumbbells`)
-        as a :class:`~fem_flag.models.base.ModelOutput`: observables U_N, U, U_over_U_N with their
-        standard errors (autocorrelation time, second half of the run), the series, and the
-        time-averaged τ_xx + τ_yy (by η_p ω, as the Oldroyd-B ``tau_p_trace``) and density maps of ``maps`` snapshots as vertex fields."""
-        from fem_flag.models.base import ModelOutput
-        from fem_flag.models.dumbbells import params_from_scene, quasi_steady_observables
+    def dumbbells(self, scene, bm, timings: dict, params, maps: int = 20) -> dict:
+        """The two-way coupled dumbbell sheet (:func:`fem_flag.polymer.sheet_coupled.run_sheet_dumbbells`
+        with ``params``, a :class:`~fem_flag.polymer.params.PolymerParams`): the Newtonian
+        references (``newtonian``), the run's record (``result``: series, quasi-steady means and
+        standard errors, the time-averaged τ_xx + τ_yy (by η_p ω, as the Oldroyd-B
+        ``tau_p_trace``) and density maps of ``maps`` snapshots), the vertex ``fields`` and the
+        mesh and solver facts."""
         from fem_flag.polymer.sheet_coupled import run_sheet_dumbbells
 
         g = scene.geometry
         newt, obs = self._newtonian(scene, bm, timings)
         t0 = time.perf_counter()
-        res = run_sheet_dumbbells(newt, g.amplitude, g.thickness, g.half_height, params_from_scene(scene), maps=maps)
+        res = run_sheet_dumbbells(newt, g.amplitude, g.thickness, g.half_height, params, maps=maps)
         timings["time_loop"] = time.perf_counter() - t0
-        obs = quasi_steady_observables(res["quasi_steady"], obs, (("U", "U"), ("U_over_U_N", "U_over_U_N")))
         fields = {"u": newt.u, "p": newt.p}
         if "maps" in res:
             fields.update(tau_p_trace=res["maps"]["tau_p_xy_trace"], polymer_density=res["maps"]["polymer_density"])
-        polymer = {k: res[k] for k in ("params", "weight", "diagnostics", "quasi_steady", "timings")}
-        return ModelOutput(observables=obs, fields=fields, mesh_info=self._mesh_info(bm, newt),
-                           solver_info={"kind": SOLVER_INFO, "penalty": scene.flow.penalty},
-                           series=res["series"], polymer=polymer)
+        return {"newtonian": obs, "result": res, "fields": fields, "mesh_info": self._mesh_info(bm, newt),
+                "solver_info": {"kind": SOLVER_INFO, "penalty": scene.flow.penalty}}
 
     def view(self, scene, bm) -> dict:
         g = scene.geometry

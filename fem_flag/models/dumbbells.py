@@ -283,7 +283,12 @@ class DumbbellModel:
         if case.kind == "sheet":  # the 2-D sheet has its own loop (fem_flag.polymer.sheet_coupled)
             if restart is not None:
                 raise ValueError("restart: sheet dumbbell runs have no checkpoints (they are minutes long)")
-            return case.dumbbells(scene, bm, timings)
+            d = case.dumbbells(scene, bm, timings, params_from_scene(scene))
+            res = d["result"]
+            obs = quasi_steady_observables(res["quasi_steady"], d["newtonian"], (("U", "U"), ("U_over_U_N", "U_over_U_N")))
+            polymer = {k: res[k] for k in ("params", "weight", "diagnostics", "quasi_steady", "timings")}
+            return ModelOutput(observables=obs, fields=d["fields"], mesh_info=d["mesh_info"],
+                               solver_info=d["solver_info"], series=res["series"], polymer=polymer)
         params = params_from_scene(scene)
         setup = case.coupled_setup(scene, bm, solver_kind=scene.flow.solver, region_radius=params.region_radius)
         timings.update({k: v for k, v in setup.info["timings"].items() if k != "mesh"})
