@@ -186,3 +186,21 @@ def test_one_way_dumbbell_stress_matches_oldroyd_b_away_from_the_sheet():
             assert abs(bd_tr[sel].mean() - ref) <= 4 * se + 0.03 * abs(ref), (side, lo, hi)
         near = (side * off > 0.03) & (side * off < 0.1)
         assert ob_tr[near].mean() - bd_tr[near].mean() > 0.3  # the confined layer
+
+
+def test_fene_sheet_keeps_connectors_in_the_ball(coarse):
+    """FENE (b = 10, close to the paper start |Q|² = 3): Öttinger's corrector keeps |Q̂|² < b for
+    every dumbbell at every step, the run is finite, and γ = 0 is the Newtonian sheet exactly."""
+    _, newt = coarse
+    p = _params(model="fene", b=10.0, De=1.0, t_end=0.1)
+    eng = SheetDumbbells(newt, B, D, H, p)
+    rng = np.random.default_rng(2)
+    rc, Q = eng.initial_state(rng)
+    cells = [None, None]
+    U = []
+    for k in range(p.n_steps):
+        U.append(eng.step(rc, Q, cells, rng, k))
+        assert (Q ** 2).sum(axis=1).max() < 10.0
+    assert np.all(np.isfinite(U)) and np.abs(np.array(U) / eng.U_N - 1).max() < 0.5
+    r0 = run_sheet_dumbbells(newt, B, D, H, _params(model="fene", b=10.0, gamma=0.0, t_end=0.03))
+    np.testing.assert_allclose(r0["series"]["U_over_U_N"], 1.0, rtol=0, atol=1e-14)
