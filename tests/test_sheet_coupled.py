@@ -59,8 +59,9 @@ def test_load_responses_equal_the_body_force_path(coarse):
     (du, dW), = newt.load_responses([loads])
     scale = np.abs(forced_sol.u - newt.u).max()
     assert scale > 1e-3  # the force does move the fluid (the test can fail)
-    # two direct solves of the same system: 1e-9 relative is ~1e4 times the solver's round-off
-    np.testing.assert_allclose(newt.u + du, forced_sol.u, rtol=0, atol=1e-9 * scale)
+    # two direct solves of the same system with the penalty 1/ε = 1e7 in it: round-off ~1e-16/ε ~ 1e-9
+    # of the O(1) velocity (measured up to 3e-10, depending on the solver's state); bound 1e-8 |u|
+    np.testing.assert_allclose(newt.u + du, forced_sol.u, rtol=0, atol=1e-8 * np.abs(newt.u).max())
     # W comes from the penalty force (1/ε)∫_B (u − u_B) with ε = 1e-7: O(1) differences divided by
     # 1e-7 carry ~1e-16/1e-7 ~ 1e-9 relative round-off of U (measured 1.3e-10 U_N); 1e-8 U_N bound
     assert abs(newt.free_velocity + dW - forced_sol.free_velocity) <= 1e-8 * abs(newt.free_velocity)
