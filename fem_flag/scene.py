@@ -406,8 +406,10 @@ class Scene(_Strict):
         if self.geometry.kind == "sheet":
             if self.polymer.model in ("hookean", "fene"):
                 ps, g = self.polymer, self.geometry
-                if ps.control_variate or ps.iterations != 1:
-                    raise ValueError("polymer: sheet dumbbells take iterations = 1 and no control_variate")
+                if ps.iterations != 1:
+                    raise ValueError(f"polymer.iterations = {ps.iterations}: sheet dumbbells take 1")
+                if ps.control_variate:
+                    raise ValueError("polymer.control_variate: not available for sheet dumbbells")
                 if self.time is None:
                     raise ValueError(f"time: polymer.model = {ps.model!r} needs [time] dt and t_end")
                 if not g.amplitude + g.thickness < ps.region_radius <= g.half_height:
