@@ -9,7 +9,8 @@ relative to the far fluid (against the wave).  η_s = 1.
 
 Newtonian scenes report U_N against Taylor's series for these kinematics
 (:func:`fem_flag.analytic.sheet.taylor_speed`); Oldroyd-B scenes the time-marched U(t) from rest and
-U/U_N against Lauga's small-amplitude law.  The force-free walls are a feature of the library
+U/U_N against Lauga's small-amplitude law; dumbbell scenes (``hookean``, ``fene``) the two-way
+coupled U(t) of :mod:`fem_flag.polymer.sheet_coupled` and its quasi-steady U/U_N with standard errors.  The force-free walls are a feature of the library
 Oldroyd-B solver, so the Newtonian sheet is that solver with η_p = 0 (its momentum operator is the
 one Stokes assembly of :mod:`fem_flag.fem.stokes`).
 """
@@ -98,6 +99,26 @@ class SheetCase(Case):
                            extra={"lauga_ratio": lauga_ratio(ps.De, ps.gamma)},
                            mesh_info=self._mesh_info(bm, sol),
                            solver_info={"kind": SOLVER_INFO, "penalty": scene.flow.penalty})
+
+    def dumbbells(self, scene, bm, timings: dict, params, maps: int = 20) -> dict:
+        """The two-way coupled dumbbell sheet (:func:`fem_flag.polymer.sheet_coupled.run_sheet_dumbbells`
+        with ``params``, a :class:`~fem_flag.polymer.params.PolymerParams`): the Newtonian
+        references (``newtonian``), the run's record (``result``: series, quasi-steady means and
+        standard errors, the time-averaged τ_xx + τ_yy (by η_p ω, as the Oldroyd-B
+        ``tau_p_trace``) and density maps of ``maps`` snapshots), the vertex ``fields`` and the
+        mesh and solver facts."""
+        from fem_flag.polymer.sheet_coupled import run_sheet_dumbbells
+
+        g = scene.geometry
+        newt, obs = self._newtonian(scene, bm, timings)
+        t0 = time.perf_counter()
+        res = run_sheet_dumbbells(newt, g.amplitude, g.thickness, g.half_height, params, maps=maps)
+        timings["time_loop"] = time.perf_counter() - t0
+        fields = {"u": newt.u, "p": newt.p}
+        if "maps" in res:
+            fields.update(tau_p_trace=res["maps"]["tau_p_xy_trace"], polymer_density=res["maps"]["polymer_density"])
+        return {"newtonian": obs, "result": res, "fields": fields, "mesh_info": self._mesh_info(bm, newt),
+                "solver_info": {"kind": SOLVER_INFO, "penalty": scene.flow.penalty}}
 
     def view(self, scene, bm) -> dict:
         g = scene.geometry

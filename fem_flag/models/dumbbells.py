@@ -280,6 +280,15 @@ class DumbbellModel:
     name = "dumbbells"
 
     def run(self, scene, case, bm, timings: dict, operations=(), restart: dict | None = None) -> ModelOutput:
+        if case.kind == "sheet":  # the 2-D sheet has its own loop (fem_flag.polymer.sheet_coupled)
+            if restart is not None:
+                raise ValueError("restart: sheet dumbbell runs have no checkpoints (they are minutes long)")
+            d = case.dumbbells(scene, bm, timings, params_from_scene(scene))
+            res = d["result"]
+            obs = quasi_steady_observables(res["quasi_steady"], d["newtonian"], (("U", "U"), ("U_over_U_N", "U_over_U_N")))
+            polymer = {k: res[k] for k in ("params", "weight", "diagnostics", "quasi_steady", "timings")}
+            return ModelOutput(observables=obs, fields=d["fields"], mesh_info=d["mesh_info"],
+                               solver_info=d["solver_info"], series=res["series"], polymer=polymer)
         params = params_from_scene(scene)
         setup = case.coupled_setup(scene, bm, solver_kind=scene.flow.solver, region_radius=params.region_radius)
         timings.update({k: v for k, v in setup.info["timings"].items() if k != "mesh"})
@@ -310,9 +319,14 @@ class DumbbellModel:
 
 def observables(res: CoupledResult) -> dict:
     """The Newtonian reference and the quasi-steady means with their standard errors."""
-    qs = res.quasi_steady
-    obs = dict(res.newtonian)
-    for key, name in REPORTED:
+    return quasi_steady_observables(res.quasi_steady, dict(res.newtonian), REPORTED)
+
+
+def quasi_steady_observables(qs: dict, obs: dict, reported=REPORTED) -> dict:
+    """``obs`` with the quasi-steady means of ``qs`` (:func:`fem_flag.stats.quasi_steady`) added:
+    for each (series key, name) of ``reported`` present, ``name``, ``name_se`` (and its reason
+    when None), ``unreliable_errors`` (fewer than 30 effective samples) and the window."""
+    for key, name in reported:
         if key in qs:
             obs[name] = qs[key]["mean"]
             obs[name + "_se"] = qs[key]["se"]
