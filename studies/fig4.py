@@ -125,6 +125,7 @@ def transients(path: Path) -> dict:
 
 # %%
 def table(p, rows: dict) -> dict:
+    """Per De: the dumbbell points (one per ensemble size N) and the Oldroyd-B values of both forms."""
     from fem_flag.studies.figsweeps import setting, value
 
     paths = {**p.bd_sweeps, **p.fig5_sweeps, "fig4-oldroyd": p.oldroyd_sweep}
@@ -134,34 +135,44 @@ def table(p, rows: dict) -> dict:
             if not math.isclose(setting(r, paths[name], "polymer.Gd"), p.gd):
                 continue
             de = float(setting(r, paths[name], "polymer.De"))
-            q = pts.setdefault(de, {"De": de})
-            if r["status"] == "done" or "bd_status" not in q:
-                q["bd_status"], q["bd_reason"], q["bd_sweep"] = r["status"], r.get("reason"), name
+            b = {"N": int(setting(r, paths[name], "polymer.dumbbells")), "status": r["status"],
+                 "reason": r.get("reason"), "sweep": name, "wall_s": r.get("wall_seconds")}
+            if r["status"] == "done":
                 for o in OBS:
-                    q[f"bd_{o}"], q[f"bd_{o}_se"], q[f"bd_{o}_reliable"] = value(r, o)
+                    b[o], b[f"{o}_se"], b[f"{o}_reliable"] = value(r, o)
+            pts.setdefault(de, {"De": de, "bd": []})["bd"].append(b)
     for name in ("fig4-oldroyd", "fig5-oldroyd"):
         for r in rows[name]:
             form = "log" if str(setting(r, paths[name], "polymer.log_conformation")) == "True" else "stress"
             de = float(setting(r, paths[name], "polymer.De"))
-            q = pts.setdefault(de, {"De": de})
+            q = pts.setdefault(de, {"De": de, "bd": []})
             q[f"{form}_status"] = r["status"]
             for o in OBS:
                 q[f"{form}_{o}"] = value(r, o)[0] if r["status"] == "done" else math.nan
+    for q in pts.values():
+        q["bd"].sort(key=lambda b: b["N"])
     return {"gd": p.gd, "points": [pts[k] for k in sorted(pts)]}
 
 
+def largest(q: dict) -> dict | None:
+    """The finished dumbbell point of the largest ensemble at this De, or None."""
+    done = [b for b in q["bd"] if b["status"] == "done"]
+    return done[-1] if done else None
+
+
 def show(t: dict) -> None:
-    print(f"Gd = {t['gd']:g}: N/N0 (dumbbells ± s.e., Oldroyd-B stress form, log form), then U/U0")
+    print(f"Gd = {t['gd']:g}: Oldroyd-B (stress form, log form), then the dumbbells (N: value ± s.e.)")
     for q in t["points"]:
-        cells = []
         for o in ("N_over_N0", "U_over_U0"):
-            if q.get("bd_status") == "done":
-                star = "" if q[f"bd_{o}_reliable"] else "*"
-                cells.append(f"{q[f'bd_{o}']:.4f} ± {q[f'bd_{o}_se']:.4f}{star}")
-            else:
-                cells.append(f"{q.get('bd_status') or 'not run':>17s}")
-            cells += [f"{q.get(f'{f}_{o}', math.nan):.4f}" for f in ("stress", "log")]
-        print(f"De {q['De']:4g}: " + "  ".join(cells))
+            ob = "  ".join(f"{q.get(f'{f}_{o}', math.nan):.4f}" for f in ("stress", "log"))
+            bd = []
+            for b in q["bd"]:
+                if b["status"] == "done":
+                    star = "" if b[f"{o}_reliable"] else "*"
+                    bd.append(f"{b['N']:.0e}: {b[o]:.4f} ± {b[f'{o}_se']:.4f}{star}")
+                else:
+                    bd.append(f"{b['N']:.0e}: {b['status']} ({b['reason']})")
+            print(f"De {q['De']:4g} {o:>9s}: {ob}   " + "; ".join(bd))
     print("(* fewer than 30 independent samples: the error bar is an underestimate)")
 
 
@@ -184,12 +195,15 @@ def figure(p, t: dict, tr: dict, maps: dict, path: Path) -> Path:
             sel = [q for q in pts if np.isfinite(q.get(f"{f}_{o}", math.nan))]
             ax.plot([q["De"] for q in sel], [q[f"{f}_{o}"] for q in sel], mk, ms=4,
                     label=f"Oldroyd-B, {'stress form (BDF2)' if f == 'stress' else 'log-conformation (1st order)'}")
-        for reliable in (True, False):
-            sel = [q for q in pts if q.get("bd_status") == "done" and q[f"bd_{o}_reliable"] == reliable]
-            if sel:
-                ax.errorbar([q["De"] for q in sel], [q[f"bd_{o}"] for q in sel], yerr=[q[f"bd_{o}_se"] for q in sel],
-                            fmt="o", color="k", mfc="k" if reliable else "white", capsize=3,
-                            label=f"Hookean dumbbells, Gd = {t['gd']:g}" + ("" if reliable else " (n$_{eff}$ < 30)"))
+        for n_dumb, mk in ((10_000, "o"), (40_000, "D")):
+            for reliable in (True, False):
+                sel = [(q["De"], b) for q in pts for b in q["bd"]
+                       if b["N"] == n_dumb and b["status"] == "done" and b[f"{o}_reliable"] == reliable]
+                if sel:
+                    ax.errorbar([d for d, _ in sel], [b[o] for _, b in sel], yerr=[b[f"{o}_se"] for _, b in sel],
+                                fmt=mk, color="k", mfc="k" if reliable else "white", capsize=3,
+                                label=f"Hookean dumbbells, Gd = {t['gd']:g}, N = {n_dumb:.0e}"
+                                + ("" if reliable else " (n$_{eff}$ < 30)"))
         if o == "N_over_N0":
             ax.axhline(1.05, color="grey", ls=":", label="1 + γ (De → 0)")
         ax.axhline(1.0, color="k", lw=0.6)
@@ -244,9 +258,10 @@ def check(t: dict) -> dict:
     pts = t["points"]
     compared = 0
     for q in pts:
-        if q["De"] <= 1 and q.get("bd_status") == "done" and np.isfinite(q.get("stress_N_over_N0", math.nan)):
-            for o in OBS:  # the dumbbells are the continuum at small Gd
-                assert abs(q[f"bd_{o}"] - q[f"stress_{o}"]) < 3 * q[f"bd_{o}_se"] + 0.1 * g, (q, o)
+        b = largest(q)
+        if q["De"] <= 1 and b is not None and np.isfinite(q.get("stress_N_over_N0", math.nan)):
+            for o in OBS:  # the dumbbells (largest ensemble) are the continuum at small Gd
+                assert abs(b[o] - q[f"stress_{o}"]) < 3 * b[f"{o}_se"] + 0.1 * g, (q["De"], b, o, q[f"stress_{o}"])
             compared += 1
         if q["De"] <= 1 and np.isfinite(q.get("stress_N_over_N0", math.nan)) and np.isfinite(q.get("log_N_over_N0", math.nan)):
             ps, pl = q["stress_N_over_N0"] - 1, q["log_N_over_N0"] - 1
@@ -256,7 +271,9 @@ def check(t: dict) -> dict:
     assert abs((lo["stress_N_over_N0"] - 1) / g - 1) < 2 * lo["De"], lo  # the Newtonian limit η_s + η_p
     assert abs(lo["stress_U_over_U0"] - 1) < 2 * lo["De"] * g, lo
     trend = [(q["De"], (q["stress_N_over_N0"] - 1) / g) for q in pts if np.isfinite(q.get("stress_N_over_N0", math.nan))]
-    return {"oldroyd_polymer_torque_over_gamma": trend}
+    gaps = [{"De": q["De"], "N": b["N"], "gap": b["N_over_N0"] - q["stress_N_over_N0"], "se": b["N_over_N0_se"]}
+            for q in pts for b in q["bd"] if b["status"] == "done" and np.isfinite(q.get("stress_N_over_N0", math.nan))]
+    return {"oldroyd_polymer_torque_over_gamma": trend, "bd_minus_oldroyd_torque": gaps}
 
 
 def main(**overrides) -> dict:
