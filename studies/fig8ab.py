@@ -4,7 +4,8 @@ dilute solution of Hookean dumbbells, two-way coupled.
 Torque N/N0 of the body rotating about its axis (x-periodic 4 × 10 × 10 box, De = λ_H Ω = 0.5,
 ``studies/sweeps/fig8-rotation.toml``) and drag D/D0 of the body translating along it between
 no-slip walls (12 × 5 × 5 box, De = λ_H U/b = 0.2, the study's Wi = λ_H U/a = 0.57,
-``fig8-translation.toml``), γ = 0.05, against Gd; the Oldroyd-B torque (``fig8-oldroyd.toml``) as
+``fig8-translation.toml``; its two smallest Gd with 8·10⁴ dumbbells, ``fig8-translation-n80k.toml``:
+with 2·10⁴ they blew up), γ = 0.05, against Gd; the Oldroyd-B torque (``fig8-oldroyd.toml``) as
 the Gd → 0 line.  **Gd axis:** the scenes' Gd is in units of the major semi-axis b; the study's
 (and this figure's) is over the minor semi-axis a = 0.35 b, Gd_a = Gd/0.35.  The E. coli body point
 is Gd_a = 0.27 (the study's value for a 1 μm-wide body), on this a/b = 0.35 body as in the study::
@@ -43,6 +44,7 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parent
 sweeps = {"rotation": ROOT / "sweeps" / "fig8-rotation.toml", "translation": ROOT / "sweeps" / "fig8-translation.toml",
+          "translation_n80k": ROOT / "sweeps" / "fig8-translation-n80k.toml",  # the reruns of two runaways
           "oldroyd": ROOT / "sweeps" / "fig8-oldroyd.toml"}
 minor = 0.35  # the minor semi-axis a over the major b: the study's Gd_a = Gd / minor [-]
 ecoli_gd_a = 0.27  # the E. coli body's Gd_a (the study's) [-]
@@ -84,8 +86,10 @@ def run(p) -> dict:
         with (Path(p.out) / "transients.csv").open("w", newline="") as fh:
             w = csv.writer(fh)
             w.writerow(["motion", "Gd", "t", "ratio"])
-            for motion, o in OBS.items():
-                for values, d in point_dirs(Path(p.runs) / Path(p.sweeps[motion]).stem):
+            for name in ("rotation", "translation", "translation_n80k"):
+                motion = name.split("_")[0]
+                o = OBS[motion]
+                for values, d in point_dirs(Path(p.runs) / Path(p.sweeps[name]).stem):
                     if (d / "results.json").exists():
                         s = json.loads((d / "results.json").read_text())["series"]
                         for k in range(0, len(s["t"]), p.every):
@@ -114,13 +118,20 @@ def table(p, rows: dict) -> dict:
     t: dict = {}
     for motion, o in OBS.items():
         pts = []
-        for r in sorted(rows[motion], key=lambda r: r["polymer.Gd"]):
-            gd = r["polymer.Gd"]
+        names = [n for n in rows if n.split("_")[0] == motion]
+        by_gd: dict = {}
+        for name in names:  # a rerun with more dumbbells replaces a point that did not finish
+            for r in rows[name]:
+                prev = by_gd.get(r["polymer.Gd"])
+                if prev is None or (prev[1]["status"] != "done" and r["status"] == "done"):
+                    by_gd[r["polymer.Gd"]] = (name, r)
+        for gd in sorted(by_gd):
+            name, r = by_gd[gd]
             pt = {"Gd": gd, "Gd_a": gd / p.minor, "status": r["status"], "reason": r.get("reason"),
-                  "wall_s": r.get("wall_seconds")}
+                  "wall_s": r.get("wall_seconds"), "N": int(setting(r, p.sweeps[name], "polymer.dumbbells"))}
             if r["status"] == "done":
                 v, se, ok = value(r, o)
-                g = setting(r, p.sweeps[motion], "polymer.gamma")
+                g = setting(r, p.sweeps[name], "polymer.gamma")
                 pt |= {"ratio": v, "ratio_se": se, "ratio_reliable": ok,
                        "y": (v - 1) / g, "y_se": se / g, "y_reliable": ok}
             pts.append(pt)
@@ -136,13 +147,13 @@ def table(p, rows: dict) -> dict:
 def show(t: dict) -> None:
     print(f"Oldroyd-B spheroid, De {t['oldroyd']['De']:g}: N/N0 = {t['oldroyd']['N_over_N0']:.4f}")
     for motion, name in (("rotation", "N/N0"), ("translation", "D/D0")):
-        print(f"\n{motion}: {'Gd (b)':>8s} {'Gd_a':>7s} {name:>20s}  wall s")
+        print(f"\n{motion}: {'Gd (b)':>8s} {'Gd_a':>7s} {name:>20s}  wall s  dumbbells")
         for q in t[motion]["points"]:
             if q["status"] != "done":
                 print(f"{'':10s}{q['Gd']:8.4g} {q['Gd_a']:7.3g} {q['status']}: {q['reason']}")
                 continue
             star = "" if q["ratio_reliable"] else "*"
-            print(f"{'':10s}{q['Gd']:8.4g} {q['Gd_a']:7.3g} {q['ratio']:.4f} ± {q['ratio_se']:.4f}{star:1s}  {q['wall_s']:.0f}")
+            print(f"{'':10s}{q['Gd']:8.4g} {q['Gd_a']:7.3g} {q['ratio']:.4f} ± {q['ratio_se']:.4f}{star:1s}  {q['wall_s']:.0f}  {q['N']:.0e}")
         c = t[motion]["critical"]
         if "Gd_c" in c:
             print(f"  plateau (polymer {name} − 1)/γ = {c['plateau']:.3f} ± {c['plateau_se']:.3f}; critical Gd_a "

@@ -33,7 +33,7 @@ def small_run(name: str, tmp_path, **extra) -> dict:
     if "out_root" in mod.PARAMETERS:  # the folder of the results a full run commits
         settings["out_root"] = tmp_path / "out"
     if name in ("bd_vs_oldroyd", "sheet_oldroyd", "pictures", "u_convergence", "fig3", "fig4", "fig5ab", "fig5cd",
-                "fig6", "fig7", "fig8ab", "fig8c"):  # out: a directory
+                "fig6", "fig7", "fig8ab", "fig8c", "filament_radius"):  # out: a directory
         settings["out"] = tmp_path / "out"
     return mod.main(**settings)
 
@@ -135,6 +135,11 @@ def check_fig6(r, tmp_path):
 def check_fig7(r, tmp_path):
     assert len(r["points"]) == 3 and "fene_minus_hookean" in r
     assert (tmp_path / "out" / "fig7.png").stat().st_size > 0
+
+
+def check_filament_radius(r, tmp_path):
+    assert {q["Gd"] for q in r["points"]} == {0.055, 0.55} and r["trend"]
+    assert (tmp_path / "out" / "filament_radius.png").stat().st_size > 0
 
 
 def check_fig8ab(r, tmp_path):
