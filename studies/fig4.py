@@ -251,23 +251,11 @@ def figure(p, t: dict, tr: dict, maps: dict, path: Path) -> Path:
 # ## Checks
 
 # %%
-def extrapolate(q: dict, o: str) -> dict | None:
-    """The dumbbells' ``o`` at N → ∞ from the finished ensembles of one De: a weighted least-squares
-    line in 1/N (a bias of the mean from the flow's fluctuations is O(1/N)); None with fewer than two
-    ensemble sizes.  With three or more sizes ``chi2``/``dof`` test the 1/N law."""
-    done = [b for b in q["bd"] if b["status"] == "done" and np.isfinite(b[f"{o}_se"]) and b[f"{o}_se"] > 0]
-    if len({b["N"] for b in done}) < 2:
-        return None
-    x, y, s = (np.array([f(b) for b in done]) for f in (lambda b: 1 / b["N"], lambda b: b[o], lambda b: b[f"{o}_se"]))
-    a = np.column_stack([np.ones_like(x), x]) / s[:, None]
-    coef, *_ = np.linalg.lstsq(a, y / s, rcond=None)
-    cov = np.linalg.inv(a.T @ a)
-    chi2 = float(np.sum(((y - coef[0] - coef[1] * x) / s) ** 2))
-    return {"value": float(coef[0]), "se": float(math.sqrt(cov[0, 0])), "slope": float(coef[1]),
-            "chi2": chi2, "dof": len(done) - 2, "N": sorted(b["N"] for b in done)}
-
-
 def check(t: dict) -> dict:
+    from scipy.stats import chi2 as chi2_dist
+
+    from fem_flag.studies.figsweeps import extrapolate_in_inverse_n
+
     g = 0.05
     pts = t["points"]
     limits = {}
@@ -275,14 +263,12 @@ def check(t: dict) -> dict:
         finite = np.isfinite(q.get("stress_N_over_N0", math.nan))
         if q["De"] <= 1 and finite:
             for o in OBS:  # the dumbbells at N → ∞ are the continuum at small Gd
-                e = extrapolate(q, o)
+                e = extrapolate_in_inverse_n([(b["N"], b[o], b[f"{o}_se"]) for b in q["bd"] if b["status"] == "done"])
                 if e is None:
                     continue
                 limits[f"De {q['De']:g} {o}"] = e
                 assert abs(e["value"] - q[f"stress_{o}"]) < 3 * e["se"] + 0.1 * g, (q["De"], o, e, q[f"stress_{o}"])
                 if e["dof"] > 0:  # the 1/N law itself (chi² p > 1e-3)
-                    from scipy.stats import chi2 as chi2_dist
-
                     assert chi2_dist.sf(e["chi2"], e["dof"]) > 1e-3, (q["De"], o, e)
         if q["De"] <= 1 and finite and np.isfinite(q.get("log_N_over_N0", math.nan)):
             ps, pl = q["stress_N_over_N0"] - 1, q["log_N_over_N0"] - 1

@@ -23,8 +23,10 @@ smallest Gd; log-log interpolation, 95 % interval from the points' errors) is co
 flagellum in ``fig5cd.py`` and compared with the flagellum's at De = 0.5 (``fig5cd.json``, Gd over
 1/k).
 
-Checks (physics): the smallest dumbbells reproduce the Oldroyd-B torque within 3 standard errors
-plus 0.1 γ (as in fig5ab.py: the dumbbells' finite size, and the unseeded box outside r = 3); the
+Checks (physics): the smallest dumbbells, extrapolated in 1/N to infinitely many over the ensemble
+sizes run (2·10⁴ and 8·10⁴, ``fig8-rotation-n80k.toml``; the 2·10⁴ run alone was 0.016 below the
+continuum, the sign and size of the helix's finite-ensemble gap, fig4.py), reproduce the Oldroyd-B
+torque within 3 standard errors plus 0.1 γ (as in fig5ab.py: the dumbbells' finite size, and the unseeded box outside r = 3); the
 polymer torque and drag fall at large Gd (the largest Gd's N/N0 − 1 and D/D0 − 1 below half the
 smallest's); both stay above the solvent's (N/N0, D/D0 > 1 − 3σ: dumbbells only add stress).
 """
@@ -43,7 +45,9 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parent
-sweeps = {"rotation": ROOT / "sweeps" / "fig8-rotation.toml", "translation": ROOT / "sweeps" / "fig8-translation.toml",
+sweeps = {"rotation": ROOT / "sweeps" / "fig8-rotation.toml",
+          "rotation_n80k": ROOT / "sweeps" / "fig8-rotation-n80k.toml",  # the smallest Gd's N → ∞ trend
+          "translation": ROOT / "sweeps" / "fig8-translation.toml",
           "translation_n80k": ROOT / "sweeps" / "fig8-translation-n80k.toml",  # the reruns of two runaways
           "oldroyd": ROOT / "sweeps" / "fig8-oldroyd.toml"}
 minor = 0.35  # the minor semi-axis a over the major b: the study's Gd_a = Gd / minor [-]
@@ -86,7 +90,7 @@ def run(p) -> dict:
         with (Path(p.out) / "transients.csv").open("w", newline="") as fh:
             w = csv.writer(fh)
             w.writerow(["motion", "Gd", "t", "ratio"])
-            for name in ("rotation", "translation", "translation_n80k"):
+            for name in ("rotation", "translation", "translation_n80k"):  # one transient per Gd: 2e4 or the rerun
                 motion = name.split("_")[0]
                 o = OBS[motion]
                 for values, d in point_dirs(Path(p.runs) / Path(p.sweeps[name]).stem):
@@ -120,15 +124,15 @@ def table(p, rows: dict) -> dict:
         pts = []
         names = [n for n in rows if n.split("_")[0] == motion]
         by_gd: dict = {}
-        for name in names:  # a rerun with more dumbbells replaces a point that did not finish
+        for name in names:  # reruns with more dumbbells: of a point that did not finish, or the N → ∞ trend
             for r in rows[name]:
-                prev = by_gd.get(r["polymer.Gd"])
-                if prev is None or (prev[1]["status"] != "done" and r["status"] == "done"):
-                    by_gd[r["polymer.Gd"]] = (name, r)
+                by_gd.setdefault(r["polymer.Gd"], []).append((int(setting(r, p.sweeps[name], "polymer.dumbbells")), name, r))
         for gd in sorted(by_gd):
-            name, r = by_gd[gd]
+            runs = sorted(by_gd[gd], key=lambda e: (e[2]["status"] == "done", e[0]))
+            n_dumb, name, r = runs[-1]  # the largest finished ensemble
             pt = {"Gd": gd, "Gd_a": gd / p.minor, "status": r["status"], "reason": r.get("reason"),
-                  "wall_s": r.get("wall_seconds"), "N": int(setting(r, p.sweeps[name], "polymer.dumbbells"))}
+                  "wall_s": r.get("wall_seconds"), "N": n_dumb,
+                  "ensembles": [(n, *value(e, o)[:2]) for n, _, e in runs if e["status"] == "done"]}
             if r["status"] == "done":
                 v, se, ok = value(r, o)
                 g = setting(r, p.sweeps[name], "polymer.gamma")
@@ -221,7 +225,7 @@ def figure(p, t: dict, tr: dict, path: Path) -> Path:
 # ## Checks
 
 # %%
-def check(t: dict) -> None:
+def check(t: dict) -> dict:
     g = 0.05
     for motion in OBS:
         pts = [q for q in t[motion]["points"] if q["status"] == "done"]
@@ -229,8 +233,13 @@ def check(t: dict) -> None:
         small, large = pts[0], pts[-1]
         assert large["ratio"] - 1 < 0.5 * (small["ratio"] - 1), (motion, small, large)  # falls at large Gd
         assert all(q["ratio"] > 1 - 3 * q["ratio_se"] for q in pts), motion  # dumbbells only add stress
+    # the smallest dumbbells at N → ∞ (1/N extrapolation over the ensemble sizes run) are the continuum
+    from fem_flag.studies.figsweeps import extrapolate_in_inverse_n
+
     small = t["rotation"]["points"][0]
-    assert abs(small["ratio"] - t["oldroyd"]["N_over_N0"]) < 3 * small["ratio_se"] + 0.1 * g, (small, t["oldroyd"])
+    e = extrapolate_in_inverse_n(small["ensembles"]) or {"value": small["ratio"], "se": small["ratio_se"], "N": [small["N"]]}
+    assert abs(e["value"] - t["oldroyd"]["N_over_N0"]) < 3 * e["se"] + 0.1 * g, (small, e, t["oldroyd"])
+    return {"rotation_smallest_Gd_infinite_N": e}
 
 
 def main(**overrides) -> dict:
@@ -240,11 +249,11 @@ def main(**overrides) -> dict:
     t = table(p, rows)
     show(t)
     png = figure(p, t, transients(src / "transients.csv"), Path(p.out) / "fig8ab.png")
-    check(t)
+    checks = check(t)
     from fem_flag.io.results import write_json
 
-    write_json({**t, "figure": png.name}, Path(p.out) / "fig8ab.json")
-    return t
+    write_json({**t, **checks, "figure": png.name}, Path(p.out) / "fig8ab.json")
+    return {**t, **checks}
 
 
 if __name__ == "__main__":

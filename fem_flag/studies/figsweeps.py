@@ -18,7 +18,7 @@ from pathlib import Path
 
 logger = logging.getLogger(__name__)
 
-__all__ = ["point_dirs", "read_csv", "setting", "sweep_rows", "value", "write_table"]
+__all__ = ["extrapolate_in_inverse_n", "point_dirs", "read_csv", "setting", "sweep_rows", "value", "write_table"]
 
 
 def read_csv(path: Path) -> list[dict]:
@@ -107,3 +107,34 @@ def setting(row: dict, sweep_file: Path, key: str):
     import tomllib
 
     return tomllib.loads(Path(sweep_file).read_text()).get("set", {}).get(key)
+
+
+def extrapolate_in_inverse_n(ensembles: list[tuple[int, float, float]]) -> dict | None:
+    """An observable of coupled dumbbells at N → ∞ from runs with different ensemble sizes.
+
+    Parameters
+    ----------
+    ensembles : (N, value, standard error) of each finished run; runs with no finite positive error
+        are ignored.
+
+    Returns
+    -------
+    dict or None
+        ``value`` and ``se`` of the intercept of the weighted least-squares line in 1/N (a bias of the
+        mean from the flow's fluctuations is O(1/N)), its ``slope``, and ``chi2`` on ``dof`` = (runs − 2)
+        degrees of freedom, which test the 1/N law when three or more sizes ran; None with fewer than
+        two ensemble sizes.
+    """
+    import numpy as np
+
+    runs = [(n, v, s) for n, v, s in ensembles if np.isfinite(s) and s > 0]
+    if len({n for n, _, _ in runs}) < 2:
+        return None
+    x, y, s = (np.array(c, dtype=float) for c in zip(*runs))
+    x = 1.0 / x
+    a = np.column_stack([np.ones_like(x), x]) / s[:, None]
+    coef, *_ = np.linalg.lstsq(a, y / s, rcond=None)
+    cov = np.linalg.inv(a.T @ a)
+    chi2 = float(np.sum(((y - coef[0] - coef[1] * x) / s) ** 2))
+    return {"value": float(coef[0]), "se": float(np.sqrt(cov[0, 0])), "slope": float(coef[1]),
+            "chi2": chi2, "dof": len(runs) - 2, "N": sorted(int(n) for n, _, _ in runs)}
