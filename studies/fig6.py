@@ -6,7 +6,7 @@ dumbbells' number density at De = 1; columns Gd = 0.0055, 0.055, 0.55.  Each map
 the plane x = 0, bins 0.05/k; :func:`fem_flag.polymer.stress.helical_bins`).  The De = 1 points
 are ``studies/sweeps/fig5a.toml``'s, the De = 0.2 points ``fig6-de02.toml``'s (its Gd = 0.0055
 point ran away with 10⁴ dumbbells and is ``fig6-de02-n40k.toml``'s, 4·10⁴), and
-``fig6-mesh.toml`` repeats De = 1, Gd = 0.0055 at h_body = 0.1 for the density check below::
+``fig6-mesh.toml`` runs De = 1, Gd = 0.0055 as tracers on two meshes for the density test below::
 
     python studies/fig6.py --runs results            # runs what is missing (~25 min on 2 cores), then as --report
     python studies/fig6.py --runs results --report   # maps, table, figure and checks from disk
@@ -25,10 +25,17 @@ Checks (physics): near the filament (the layer 0.05–0.3/k from its surface) th
 Gd = 0.55 is below Gd = 0.0055's by more than 3σ (the dumbbells span the gradients and stop
 adding stress: Fig. 5a's torque); at Gd = 0.0055, De = 0.2 the hoop stress N1 is positive beside
 the filament on its inner and outer sides (azimuthal shear, flow along θ, gradient along r: the
-first normal-stress difference of a simple shear, 2 λ η_p γ̇², is positive); the number density
-of the smallest dumbbells (whose mid-points barely diffuse, D = Gd²/(24 De) ≈ 10⁻⁶) is carried by
-the discrete flow alone, so its deficit in the layer is the Taylor–Hood velocity's pointwise
-divergence and must shrink when the mesh is refined (h_body 0.1414 → 0.1).
+first normal-stress difference of a simple shear, 2 λ η_p γ̇², is positive).
+
+The density row is not migration.  The smallest dumbbells' mid-points barely diffuse
+(D = Gd²/(24 De) ≈ 10⁻⁶), so in an exactly incompressible flow a uniform seeding stays uniform;
+``fig6-mesh.toml`` runs them as tracers (γ = 0.001) and finds the same deficit in the layer as the
+coupled run, on both meshes.  This script was written to assert that the deficit is the
+Taylor–Hood velocity's pointwise divergence and shrinks from h_body 0.1414 to 0.1; the runs refute
+it (deficit 0.137 ± 0.052 and 0.157 ± 0.051, the coupled run 0.168 ± 0.051), so the check now
+records that test (``density_deficit``: ``shrinks_with_h``) instead of asserting it: the deficit
+is kinematic (tracers show it) and of an origin not yet found (candidates: the penalty body's
+diffuse surface with the beads' bounce-back; the seeding).
 """
 
 # %% [markdown]
@@ -308,8 +315,12 @@ def check(p, t: dict) -> dict:
     deficit = {"h_coarse": coarse["h_body"], "coarse": 1 - coarse["layer_density"],
                "h_fine": fine["h_body"], "fine": 1 - fine["layer_density"],
                "coupled_coarse": 1 - small["layer_density"]}
-    # the small dumbbells' deficit is the discrete flow's divergence: it shrinks with h
-    assert deficit["fine"] < deficit["coarse"] - 3 * math.hypot(coarse["layer_density_se"], fine["layer_density_se"]), deficit
+    # the hypothesis that the tracers' deficit is the discrete flow's divergence (shrinks with h): recorded,
+    # not asserted (module doc: the runs refute it)
+    deficit["shrinks_with_h"] = bool(
+        deficit["fine"] < deficit["coarse"] - 3 * math.hypot(coarse["layer_density_se"], fine["layer_density_se"]))
+    deficit["tracers_equal_coupled"] = bool(
+        abs(deficit["coupled_coarse"] - deficit["coarse"]) < 3 * math.hypot(coarse["layer_density_se"], small["layer_density_se"]))
     return {"density_deficit": deficit}
 
 
