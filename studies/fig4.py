@@ -42,6 +42,7 @@ import csv
 import importlib.util
 import json
 import math
+import textwrap
 from pathlib import Path
 from types import SimpleNamespace
 
@@ -104,7 +105,8 @@ def run(p) -> dict:
                     pol = r["scene"]["polymer"]
                     if pol["model"] == "hookean" and not math.isclose(pol["Gd"], p.gd):
                         continue
-                    model = ("log" if pol["log_conformation"] else "stress") if pol["model"] == "oldroyd-b" else "bd"
+                    model = (("log" if pol["log_conformation"] else "stress") if pol["model"] == "oldroyd-b"
+                             else "bd" if pol["dumbbells"] == 10_000 else f"bd N={pol['dumbbells']}")
                     s = r["series"]
                     for k in range(0, len(s["t"]), p.every):
                         w.writerow([model, pol["De"], s["t"][k], s["U_over_U0"][k], s["N_over_N0"][k]])
@@ -167,9 +169,9 @@ def show(t: dict) -> None:
             for b in q["bd"]:
                 if b["status"] == "done":
                     star = "" if b[f"{o}_reliable"] else "*"
-                    bd.append(f"{b['N']:.0e}: {b[o]:.4f} ± {b[f'{o}_se']:.4f}{star}")
+                    bd.append(f"{b['N']:.2g}: {b[o]:.4f} ± {b[f'{o}_se']:.4f}{star}")
                 else:
-                    bd.append(f"{b['N']:.0e}: {b['status']} ({b['reason']})")
+                    bd.append(f"{b['N']:.2g}: {b['status']} ({b['reason']})")
             print(f"De {q['De']:4g} {o:>9s}: {ob}   " + "; ".join(bd))
     print("(* fewer than 30 independent samples: the error bar is an underestimate)")
 
@@ -193,14 +195,14 @@ def figure(p, t: dict, tr: dict, maps: dict, path: Path) -> Path:
             sel = [q for q in pts if np.isfinite(q.get(f"{f}_{o}", math.nan))]
             ax.plot([q["De"] for q in sel], [q[f"{f}_{o}"] for q in sel], mk, ms=4,
                     label=f"Oldroyd-B, {'stress form (BDF2)' if f == 'stress' else 'log-conformation (1st order)'}")
-        for n_dumb, mk in ((10_000, "o"), (40_000, "D")):
+        for n_dumb, mk in ((10_000, "o"), (40_000, "D"), (160_000, "s")):
             for reliable in (True, False):
                 sel = [(q["De"], b) for q in pts for b in q["bd"]
                        if b["N"] == n_dumb and b["status"] == "done" and b[f"{o}_reliable"] == reliable]
                 if sel:
                     ax.errorbar([d for d, _ in sel], [b[o] for _, b in sel], yerr=[b[f"{o}_se"] for _, b in sel],
                                 fmt=mk, color="k", mfc="k" if reliable else "white", capsize=3,
-                                label=f"Hookean dumbbells, Gd = {t['gd']:g}, N = {n_dumb:.0e}"
+                                label=f"Hookean dumbbells, Gd = {t['gd']:g}, N = {n_dumb:.2g}"
                                 + ("" if reliable else " (n$_{eff}$ < 30)"))
         if o == "N_over_N0":
             ax.axhline(1.05, color="grey", ls=":", label="1 + γ (De → 0)")
@@ -213,13 +215,13 @@ def figure(p, t: dict, tr: dict, maps: dict, path: Path) -> Path:
         ax = axes[1, col]
         des = sorted({de for (m, de) in tr})
         for i, de in enumerate(des):
-            for m, ls in (("bd", "-"), ("stress", "--"), ("log", ":")):
-                s = tr.get((m, de))
-                if s is not None:
-                    ax.plot(s["t"], s[o], ls, color=f"C{i}", lw=0.9, label=f"{m}, De = {de:g}")
+            for m in sorted(m for (m, d) in tr if d == de):  # bd (10⁴ dumbbells), bd N=…, stress, log
+                ls, lw = {"stress": ("--", 0.9), "log": (":", 0.9), "bd": ("-", 0.6),
+                          "bd N=40000": ("-.", 1.0)}.get(m, ("-", 1.6))  # the largest ensembles thickest
+                ax.plot(tr[(m, de)]["t"], tr[(m, de)][o], ls, color=f"C{i}", lw=lw, label=f"{m}, De = {de:g}")
         ax.set_xlabel("t (1/ω)")
         ax.set_ylabel(label)
-        ax.set_title(f"(c) transients of {label} (bd: dumbbells; stress, log: Oldroyd-B)", fontsize=9)
+        ax.set_title(f"(c) transients of {label}\n(bd: 10⁴ dumbbells, bd N: more; stress, log: Oldroyd-B)", fontsize=9)
         ax.legend(fontsize=6, ncol=3)
     ax = axes[0, 2]
     m = next((v for (_, g, _), v in maps.items() if math.isclose(g, t["gd"]) and math.isclose(v["De"], p.map_de)), None)
@@ -240,6 +242,11 @@ def figure(p, t: dict, tr: dict, maps: dict, path: Path) -> Path:
     ax.set_ylabel("z' (1/k)")
     ax.set_title(f"(d) dumbbells' tr τ$_p$, De = {p.map_de:g}, Gd = {t['gd']:g} (helical symmetry, bins 0.1/k)", fontsize=9)
     axes[1, 2].axis("off")
+    failed = [f"De {q['De']:g}, N = {b['N']:.2g}: {b['reason'] or b['status']}" for q in t["points"] for b in q["bd"]
+              if b["status"] != "done"]
+    if failed:  # the dumbbell points that did not finish, and why
+        axes[1, 2].text(0, 1, "dumbbell points not drawn:\n" + "\n".join(textwrap.fill(f, 60) for f in failed),
+                        va="top", fontsize=8, transform=axes[1, 2].transAxes)
     fig.suptitle("Fig. 4b–d: small-Gd helix (φ = 0.27π, r$_f$ = 0.2/k, γ = 0.05), dumbbells against Oldroyd-B", fontsize=11)
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=100)
