@@ -33,8 +33,6 @@ standard errors.
 # ## Parameters
 
 # %%
-import argparse
-import importlib.util
 import json
 import math
 from pathlib import Path
@@ -63,10 +61,9 @@ def settings(**overrides):
 
 def _fig5ab():
     """The sibling script (studies/ is not a package): its table reader and sweep runner."""
-    spec = importlib.util.spec_from_file_location("study_fig5ab", ROOT / "fig5ab.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    from fem_flag.studies import literate
+
+    return literate.sibling(__file__, "fig5ab")
 
 
 # %% [markdown]
@@ -125,7 +122,9 @@ def run_sweeps(p) -> tuple[dict, list[dict], dict]:
             w.writeheader()
             w.writerows(tr)
         mp = maps(p)
-    tr = _fig5ab().read_csv(tr_csv)
+    from fem_flag.studies.figsweeps import read_csv
+
+    tr = read_csv(tr_csv)
     return rows, tr, mp
 
 
@@ -270,8 +269,6 @@ def main(**overrides) -> dict:
 
 
 if __name__ == "__main__":
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--runs", default="results", help="directory of the sweeps' directories")
-    ap.add_argument("--report", action="store_true", help="tables, figures and checks from disk; run nothing")
-    a = ap.parse_args()
-    main(runs=Path(a.runs), report_only=a.report)
+    from fem_flag.studies import literate
+
+    literate.figure_cli(main, __doc__)

@@ -37,9 +37,7 @@ U/U0 → 1, with departures first order in De: |(N/N0 − 1)/γ − 1| < 2 De an
 # ## Parameters
 
 # %%
-import argparse
 import csv
-import importlib.util
 import json
 import math
 import textwrap
@@ -76,10 +74,10 @@ def settings(**overrides):
 
 
 def _study(name: str):
-    spec = importlib.util.spec_from_file_location(f"study_{name}", ROOT / f"{name}.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    """A sibling study script (studies/ is not a package)."""
+    from fem_flag.studies import literate
+
+    return literate.sibling(__file__, name)
 
 
 # %% [markdown]
@@ -305,8 +303,6 @@ def main(**overrides) -> dict:
 
 
 if __name__ == "__main__":
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--runs", default="results", help="directory of the sweeps' directories")
-    ap.add_argument("--report", action="store_true", help="tables, figure and checks from disk; run nothing")
-    a = ap.parse_args()
-    main(runs=Path(a.runs), report_only=a.report)
+    from fem_flag.studies import literate
+
+    literate.figure_cli(main, __doc__)

@@ -33,7 +33,6 @@ the origin fits within χ², p > 10⁻³) with a slope below 1 (the flagellum fe
 # ## Parameters
 
 # %%
-import argparse
 import math
 from pathlib import Path
 
@@ -233,8 +232,6 @@ def main(**overrides) -> dict:
 
 
 if __name__ == "__main__":
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--runs", default="results", help="directory of the sweeps' directories")
-    ap.add_argument("--report", action="store_true", help="tables, figures and checks from disk; run nothing")
-    a = ap.parse_args()
-    main(runs=Path(a.runs), report_only=a.report)
+    from fem_flag.studies import literate
+
+    literate.figure_cli(main, __doc__)

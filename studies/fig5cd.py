@@ -28,8 +28,6 @@ bound where the extension rate exceeds 1/(2λ): such a point is a recorded break
 # ## Parameters
 
 # %%
-import argparse
-import importlib.util
 import math
 from pathlib import Path
 
@@ -56,10 +54,9 @@ def settings(**overrides):
 
 def _fig5ab():
     """The sibling script (studies/ is not a package): its table reader and sweep runner."""
-    spec = importlib.util.spec_from_file_location("study_fig5ab", ROOT / "fig5ab.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    from fem_flag.studies import literate
+
+    return literate.sibling(__file__, "fig5ab")
 
 
 # %% [markdown]
@@ -250,8 +247,6 @@ def main(**overrides) -> dict:
 
 
 if __name__ == "__main__":
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--runs", default="results")
-    ap.add_argument("--report", action="store_true")
-    a = ap.parse_args()
-    main(runs=Path(a.runs), report_only=a.report)
+    from fem_flag.studies import literate
+
+    literate.figure_cli(main, __doc__)

@@ -42,7 +42,6 @@ diffuse surface with the beads' bounce-back; the seeding).
 # ## Parameters
 
 # %%
-import argparse
 import math
 from pathlib import Path
 
@@ -339,8 +338,6 @@ def main(**overrides) -> dict:
 
 
 if __name__ == "__main__":
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--runs", default="results", help="directory of the sweeps' directories")
-    ap.add_argument("--report", action="store_true", help="maps, table, figure and checks from disk; run nothing")
-    a = ap.parse_args()
-    main(runs=Path(a.runs), report_only=a.report)
+    from fem_flag.studies import literate
+
+    literate.figure_cli(main, __doc__)

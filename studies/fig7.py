@@ -24,9 +24,7 @@ two spring laws agree within 3σ (a weak check: it holds as long as the error ba
 # ## Parameters
 
 # %%
-import argparse
 import csv
-import importlib.util
 import json
 import math
 from pathlib import Path
@@ -60,10 +58,9 @@ def settings(**overrides):
 
 def _fig6():
     """The structure-map helpers of fig6.py (studies/ is not a package)."""
-    spec = importlib.util.spec_from_file_location("study_fig6", ROOT / "fig6.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    from fem_flag.studies import literate
+
+    return literate.sibling(__file__, "fig6")
 
 
 # %% [markdown]
@@ -244,8 +241,6 @@ def main(**overrides) -> dict:
 
 
 if __name__ == "__main__":
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--runs", default="results", help="directory of the sweeps' directories")
-    ap.add_argument("--report", action="store_true", help="tables, figure and checks from disk; run nothing")
-    a = ap.parse_args()
-    main(runs=Path(a.runs), report_only=a.report)
+    from fem_flag.studies import literate
+
+    literate.figure_cli(main, __doc__)

@@ -35,9 +35,7 @@ smallest's); both stay above the solvent's (N/N0, D/D0 > 1 − 3σ: dumbbells on
 # ## Parameters
 
 # %%
-import argparse
 import csv
-import importlib.util
 import json
 import math
 from pathlib import Path
@@ -72,10 +70,9 @@ def settings(**overrides):
 
 
 def _fig5cd():
-    spec = importlib.util.spec_from_file_location("study_fig5cd", ROOT / "fig5cd.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    from fem_flag.studies import literate
+
+    return literate.sibling(__file__, "fig5cd")
 
 
 # %% [markdown]
@@ -257,8 +254,6 @@ def main(**overrides) -> dict:
 
 
 if __name__ == "__main__":
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--runs", default="results", help="directory of the sweeps' directories")
-    ap.add_argument("--report", action="store_true", help="tables, figure and checks from disk; run nothing")
-    a = ap.parse_args()
-    main(runs=Path(a.runs), report_only=a.report)
+    from fem_flag.studies import literate
+
+    literate.figure_cli(main, __doc__)

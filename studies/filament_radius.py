@@ -25,7 +25,6 @@ the polymer torque with r_f is reported, not asserted: it is what this study mea
 # ## Parameters
 
 # %%
-import argparse
 import itertools
 import math
 from pathlib import Path
@@ -182,8 +181,6 @@ def main(**overrides) -> dict:
 
 
 if __name__ == "__main__":
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--runs", default="results", help="directory of the sweeps' directories")
-    ap.add_argument("--report", action="store_true", help="tables, figure and checks from disk; run nothing")
-    a = ap.parse_args()
-    main(runs=Path(a.runs), report_only=a.report)
+    from fem_flag.studies import literate
+
+    literate.figure_cli(main, __doc__)
