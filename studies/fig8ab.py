@@ -246,10 +246,11 @@ def main(**overrides) -> dict:
     t = table(p, rows)
     show(t)
     png = figure(p, t, transients(src / "transients.csv"), Path(p.out) / "fig8ab.png")
-    checks = check(t)
     from fem_flag.io.results import write_json
 
-    write_json({**t, **checks, "figure": png.name}, Path(p.out) / "fig8ab.json")
+    write_json({**t, "figure": png.name, "checks": "not passed"}, Path(p.out) / "fig8ab.json")  # the table, also if a check fails
+    checks = check(t)
+    write_json({**t, **checks, "figure": png.name, "checks": "passed"}, Path(p.out) / "fig8ab.json")
     return {**t, **checks}
 
 

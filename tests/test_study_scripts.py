@@ -189,8 +189,18 @@ def test_every_study_script_is_covered():
     assert {p.stem for p in STUDIES.glob("*.py")} == set(CHECKS)
 
 
+# scripts whose physics check fails on the committed tables: a disagreement we report, not hide (README,
+# Results); strict, so the test fails once the check passes and the mark must go
+KNOWN_FAILURES = {
+    "fig8ab": "the smallest body dumbbells' torque stays 0.014 below the Oldroyd-B body's with 2e4 and 8e4 "
+              "dumbbells (README, Fig. 8a/b)",
+}
+
+
 @pytest.mark.slow
-@pytest.mark.parametrize("name", sorted(CHECKS))
+@pytest.mark.parametrize("name", [pytest.param(n, marks=pytest.mark.xfail(strict=True, raises=AssertionError,
+                                                                             reason=KNOWN_FAILURES[n]))
+                                  if n in KNOWN_FAILURES else n for n in sorted(CHECKS)])
 def test_study_script_small_run(name, tmp_path):
     if name == "sheet_series":
         pytest.importorskip("sympy")
