@@ -4,7 +4,8 @@ De = 1, γ = 0.05, Gd = 0.0055, 0.055, 0.55 (FENE at Gd = 0.0055 with 4·10⁴ d
 ``fig7-n40k.toml``: with 10⁴ it ran away at t = 28.9): transients of U/U0 and N/N0 for both spring laws
 with the Oldroyd-B value as a line, their quasi-steady values, and the tr τ_p maps of the FENE
 dumbbells at Gd² = 3·10⁻⁵ and 0.3 (Gd = 0.0055, 0.55) beside the Hookean ones.  FENE points are
-``studies/sweeps/fig7.toml``'s, Hookean ``fig5a.toml``'s and the Oldroyd-B line
+``studies/sweeps/fig7.toml``'s, Hookean ``fig5a.toml``'s (at Gd = 0.0055 with the FENE point's 4·10⁴
+dumbbells, ``fig7-hookean-n40k.toml``, so both spring laws are compared at one ensemble size) and the Oldroyd-B line
 ``fig5-oldroyd.toml``'s (log form), all with fig5a.toml's settings::
 
     python studies/fig7.py --runs results            # runs what is missing (~15 min on 2 cores), then as --report
@@ -35,6 +36,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent
 sweeps = {"fene": ROOT / "sweeps" / "fig7.toml", "fene_n40k": ROOT / "sweeps" / "fig7-n40k.toml",
           "hookean": ROOT / "sweeps" / "fig5a.toml",
+          "hookean_n40k": ROOT / "sweeps" / "fig7-hookean-n40k.toml",  # Gd 0.0055 at the FENE point's ensemble size
           "oldroyd": ROOT / "sweeps" / "fig5-oldroyd.toml"}
 gds = [0.0055, 0.055, 0.55]  # the transients' Gradient numbers [-]
 map_gds = [0.0055, 0.55]  # the maps' (Gd² = 3e-5 and 0.3) [-]
@@ -72,23 +74,28 @@ def run(p) -> dict:
     from fem_flag.studies.figsweeps import point_dirs, sweep_rows
 
     common = {"runs": p.runs, "full": p.full, "report_only": p.report_only}
-    rows = sweep_rows({k: p.sweeps[k] for k in ("fene", "fene_n40k")}, tables=p.tables, out=p.out, **common)
+    rows = sweep_rows({k: p.sweeps[k] for k in ("fene", "fene_n40k", "hookean_n40k")}, tables=p.tables, out=p.out,
+                      **common)
     rows |= sweep_rows({k: p.sweeps[k] for k in ("hookean", "oldroyd")}, tables=p.fig5_tables, out=p.out,
                        copy=False, **common)
     if p.full:
         with (Path(p.out) / "transients.csv").open("w", newline="") as fh:
             w = csv.writer(fh)
             w.writerow(["model", "Gd", "t", "U_over_U0", "N_over_N0"])
-            for name in ("hookean", "fene", "fene_n40k"):
+            done = set()
+            for name in ("hookean_n40k", "fene_n40k", "hookean", "fene"):  # one run per (model, Gd): 4e4 first
                 model = name.split("_")[0]
                 for values, d in point_dirs(Path(p.runs) / Path(p.sweeps[name]).stem):
                     gd = values["polymer.Gd"]
-                    if not (d / "results.json").exists() or not any(math.isclose(gd, g) for g in p.gds):
+                    if (not (d / "results.json").exists() or not any(math.isclose(gd, g) for g in p.gds)
+                            or (model, gd) in done):
                         continue
+                    done.add((model, gd))
                     s = json.loads((d / "results.json").read_text())["series"]
                     for k in range(0, len(s["t"]), p.every):
                         w.writerow([model, gd, s["t"][k], s["U_over_U0"][k], s["N_over_N0"][k]])
-        maps = SimpleNamespace(sweeps={m: p.sweeps[m] for m in ("fene", "fene_n40k", "hookean")}, gds=p.map_gds, runs=p.runs,
+        maps = SimpleNamespace(sweeps={m: p.sweeps[m] for m in ("fene", "fene_n40k", "hookean", "hookean_n40k")},
+                               gds=p.map_gds, runs=p.runs,
                                tables=p.tables, out=p.out, report_only=True)
         _fig6().gather(maps)
     return rows
@@ -120,8 +127,8 @@ def table(p, rows: dict) -> dict:
     for gd in p.gds:
         pt = {"Gd": gd}
         for model in ("hookean", "fene"):
-            cand = [r for name in (model, f"{model}_n40k") for r in rows.get(name, []) if math.isclose(r["polymer.Gd"], gd)]
-            r = next((r for r in cand if r["status"] == "done"), cand[0] if cand else None)  # the 4e4 rerun of a runaway
+            cand = [r for name in (f"{model}_n40k", model) for r in rows.get(name, []) if math.isclose(r["polymer.Gd"], gd)]
+            r = next((r for r in cand if r["status"] == "done"), cand[0] if cand else None)  # 4e4 where it ran
             pt[f"{model}_status"] = None if r is None else r["status"]
             for o in OBS:
                 v = value(r, o) if r is not None and r["status"] == "done" else (math.nan, math.nan, False)
@@ -176,7 +183,7 @@ def figure(p, t: dict, tr: dict, maps: dict, path: Path) -> Path:
                     f"{p.every}th step)", fontsize=10)
     cells = [(m, gd) for m in ("fene", "hookean") for gd in p.map_gds]
     axes = sub[1].subplots(1, len(cells))
-    ms = [f6.find(maps, *c) or f6.find(maps, f"{c[0]}_n40k", c[1]) for c in cells]
+    ms = [f6.find(maps, f"{c[0]}_n40k", c[1]) or f6.find(maps, *c) for c in cells]
     ms = [None if m is None else f6.coarsen(m, 2) for m in ms]
     vals = np.concatenate([np.where(m["count"] > 0, m["trace"], np.nan).ravel() for m in ms if m is not None] or [np.zeros(1)])
     lo, hi = np.nanpercentile(vals, [0.5, 99.5])
@@ -233,10 +240,11 @@ def main(**overrides) -> dict:
     tr = transients(src / "transients.csv")
     maps = _fig6().load(src / "maps.h5")
     png = figure(p, t, tr, maps, Path(p.out) / "fig7.png")
-    checks = check(t)
     from fem_flag.io.results import write_json
 
-    write_json({**t, **checks, "figure": png.name}, Path(p.out) / "fig7.json")
+    write_json({**t, "figure": png.name, "checks": "not passed"}, Path(p.out) / "fig7.json")  # the table, also if a check fails
+    checks = check(t)
+    write_json({**t, **checks, "figure": png.name, "checks": "passed"}, Path(p.out) / "fig7.json")
     return {**t, **checks}
 
 

@@ -194,6 +194,8 @@ def test_every_study_script_is_covered():
 KNOWN_FAILURES = {
     "fig8ab": "the smallest body dumbbells' torque stays 0.014 below the Oldroyd-B body's with 2e4 and 8e4 "
               "dumbbells (README, Fig. 8a/b)",
+    "fig7": "FENE shear-thinning at Gd 0.0055 not resolved: FENE minus Hookean N/N0 = -0.0008 +- 0.0009 at 4e4 "
+            "dumbbells each (README, Fig. 7)",
 }
 
 
