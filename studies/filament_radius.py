@@ -124,11 +124,13 @@ def figure(t: dict, path: Path) -> Path:
         done = [e for e in q["radii"] if e["status"] == "done"]
         for ax, key, se in ((axes[0], "polymer_torque_over_gamma", "polymer_torque_over_gamma_se"),
                             (axes[1], "U_over_U0", "U_over_U0_se")):
-            ax.errorbar([e["r_f"] for e in done], [e[key] for e in done], yerr=[e[se] for e in done], fmt="o-",
-                        color=f"C{i}", capsize=3, label=f"Gd = {q['Gd']:g}")
-            for e in done:
-                if not e[f"{'N_over_N0' if key.startswith('polymer') else key}_reliable"]:
-                    ax.plot(e["r_f"], e[key], "o", mfc="white", color=f"C{i}")
+            ax.plot([e["r_f"] for e in done], [e[key] for e in done], "-", color=f"C{i}", label=f"Gd = {q['Gd']:g}")
+            flag = "N_over_N0_reliable" if key.startswith("polymer") else f"{key}_reliable"
+            for reliable in (True, False):  # hollow: fewer than 30 independent samples
+                sel = [e for e in done if e[flag] == reliable]
+                if sel:
+                    ax.errorbar([e["r_f"] for e in sel], [e[key] for e in sel], yerr=[e[se] for e in sel], fmt="o",
+                                color=f"C{i}", mfc=f"C{i}" if reliable else "white", capsize=3)
         if i == 0:
             axes[2].plot([e["r_f"] for e in done], [e["N0"] for e in done], "ks-", label="N0 (Newtonian)")
     axes[0].set_ylabel("(N/N$_0$ − 1)/γ  (polymer torque over η$_p$/η$_s$)")
