@@ -48,7 +48,8 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parent
 SW = ROOT / "sweeps"
-bd_sweeps = {"fig4-bd": SW / "fig4-bd.toml", "fig6-de02-n40k": SW / "fig6-de02-n40k.toml"}
+bd_sweeps = {"fig4-bd": SW / "fig4-bd.toml", "fig6-de02-n40k": SW / "fig6-de02-n40k.toml",
+             "fig4-bd-it2": SW / "fig4-bd-it2.toml"}  # the last: the second-order step (polymer.iterations 2)
 fig5_sweeps = {"fig5a": SW / "fig5a.toml", "fig5cd": SW / "fig5cd.toml", "fig5-oldroyd": SW / "fig5-oldroyd.toml"}
 oldroyd_sweep = SW / "fig4-oldroyd.toml"
 gd = 0.0055  # the small-Gd helix [-]
@@ -105,6 +106,7 @@ def run(p) -> dict:
                         continue
                     model = (("log" if pol["log_conformation"] else "stress") if pol["model"] == "oldroyd-b"
                              else "bd" if pol["dumbbells"] == 10_000 else f"bd N={pol['dumbbells']}")
+                    model += " it2" if pol["model"] == "hookean" and pol["iterations"] == 2 else ""
                     s = r["series"]
                     for k in range(0, len(s["t"]), p.every):
                         w.writerow([model, pol["De"], s["t"][k], s["U_over_U0"][k], s["N_over_N0"][k]])
@@ -140,7 +142,8 @@ def table(p, rows: dict) -> dict:
                 continue
             de = float(setting(r, paths[name], "polymer.De"))
             b = {"N": int(setting(r, paths[name], "polymer.dumbbells")), "status": r["status"],
-                 "reason": r.get("reason"), "sweep": name, "wall_s": r.get("wall_seconds")}
+                 "reason": r.get("reason"), "sweep": name, "wall_s": r.get("wall_seconds"),
+                 "iterations": int(setting(r, paths[name], "polymer.iterations") or 1)}
             if r["status"] == "done":
                 for o in OBS:
                     b[o], b[f"{o}_se"], b[f"{o}_reliable"] = value(r, o)
@@ -167,7 +170,7 @@ def show(t: dict) -> None:
             for b in q["bd"]:
                 if b["status"] == "done":
                     star = "" if b[f"{o}_reliable"] else "*"
-                    bd.append(f"{b['N']:.2g}: {b[o]:.4f} ± {b[f'{o}_se']:.4f}{star}")
+                    bd.append(f"{b['N']:.2g}{' it2' if b['iterations'] == 2 else ''}: {b[o]:.4f} ± {b[f'{o}_se']:.4f}{star}")
                 else:
                     bd.append(f"{b['N']:.2g}: {b['status']} ({b['reason']})")
             print(f"De {q['De']:4g} {o:>9s}: {ob}   " + "; ".join(bd))
@@ -195,13 +198,17 @@ def figure(p, t: dict, tr: dict, maps: dict, path: Path) -> Path:
                     label=f"Oldroyd-B, {'stress form (BDF2)' if f == 'stress' else 'log-conformation (1st order)'}")
         for n_dumb, mk in ((10_000, "o"), (40_000, "D"), (160_000, "s")):
             for reliable in (True, False):
-                sel = [(q["De"], b) for q in pts for b in q["bd"]
-                       if b["N"] == n_dumb and b["status"] == "done" and b[f"{o}_reliable"] == reliable]
+                sel = [(q["De"], b) for q in pts for b in q["bd"] if b["N"] == n_dumb and b["iterations"] == 1
+                       and b["status"] == "done" and b[f"{o}_reliable"] == reliable]
                 if sel:
                     ax.errorbar([d for d, _ in sel], [b[o] for _, b in sel], yerr=[b[f"{o}_se"] for _, b in sel],
                                 fmt=mk, color="k", mfc="k" if reliable else "white", capsize=3,
                                 label=f"Hookean dumbbells, Gd = {t['gd']:g}, N = {n_dumb:.2g}"
                                 + ("" if reliable else " (n$_{eff}$ < 30)"))
+        sel = [(q["De"], b) for q in pts for b in q["bd"] if b["iterations"] == 2 and b["status"] == "done"]
+        if sel:  # the second-order step
+            ax.errorbar([d for d, _ in sel], [b[o] for _, b in sel], yerr=[b[f"{o}_se"] for _, b in sel], fmt="*",
+                        ms=10, color="C3", capsize=3, label=f"Hookean dumbbells, Gd = {t['gd']:g}, second-order step (iterations 2)")
         if o == "N_over_N0":
             ax.axhline(1.05, color="grey", ls=":", label="1 + γ (De → 0)")
         ax.axhline(1.0, color="k", lw=0.6)
@@ -215,7 +222,7 @@ def figure(p, t: dict, tr: dict, maps: dict, path: Path) -> Path:
         for i, de in enumerate(des):
             for m in sorted(m for (m, d) in tr if d == de):  # bd (10⁴ dumbbells), bd N=…, stress, log
                 ls, lw = {"stress": ("--", 0.9), "log": (":", 0.9), "bd": ("-", 0.6),
-                          "bd N=40000": ("-.", 1.0)}.get(m, ("-", 1.6))  # the largest ensembles thickest
+                          "bd N=40000": ("-.", 1.0), "bd N=40000 it2": ("-", 2.6)}.get(m, ("-", 1.6))  # thickest: it2
                 ax.plot(tr[(m, de)]["t"], tr[(m, de)][o], ls, color=f"C{i}", lw=lw, label=f"{m}, De = {de:g}")
         ax.set_xlabel("t (1/ω)")
         ax.set_ylabel(label)
@@ -263,18 +270,24 @@ def check(t: dict) -> dict:
 
     g = 0.05
     pts = t["points"]
-    limits = {}
+    limits, second = {}, {}
     for q in pts:
         finite = np.isfinite(q.get("stress_N_over_N0", math.nan))
         if q["De"] <= 1 and finite:
             for o in OBS:  # the dumbbells at N → ∞ are the continuum at small Gd
-                e = extrapolate_in_inverse_n([(b["N"], b[o], b[f"{o}_se"]) for b in q["bd"] if b["status"] == "done"])
+                e = extrapolate_in_inverse_n([(b["N"], b[o], b[f"{o}_se"]) for b in q["bd"]
+                                              if b["status"] == "done" and b["iterations"] == 1])
                 if e is None:
                     continue
                 limits[f"De {q['De']:g} {o}"] = e
                 assert abs(e["value"] - q[f"stress_{o}"]) < 3 * e["se"] + 0.1 * g, (q["De"], o, e, q[f"stress_{o}"])
                 if e["dof"] > 0:  # the 1/N law itself (chi² p > 1e-3)
                     assert chi2_dist.sf(e["chi2"], e["dof"]) > 1e-3, (q["De"], o, e)
+            for b in q["bd"]:  # the second-order step: the continuum within the same bound, no extrapolation
+                if b["iterations"] == 2 and b["status"] == "done":
+                    for o in OBS:
+                        second[f"De {q['De']:g} {o}"] = [b[o], b[f"{o}_se"], q[f"stress_{o}"]]
+                        assert abs(b[o] - q[f"stress_{o}"]) < 3 * b[f"{o}_se"] + 0.1 * g, (q["De"], o, b, q[f"stress_{o}"])
         if q["De"] <= 1 and finite and np.isfinite(q.get("log_N_over_N0", math.nan)):
             ps, pl = q["stress_N_over_N0"] - 1, q["log_N_over_N0"] - 1
             assert abs(ps - pl) < 0.1 * abs(ps), q  # the two forms agree to the log form's splitting error
@@ -285,7 +298,8 @@ def check(t: dict) -> dict:
     trend = [(q["De"], (q["stress_N_over_N0"] - 1) / g) for q in pts if np.isfinite(q.get("stress_N_over_N0", math.nan))]
     gaps = [{"De": q["De"], "N": b["N"], "gap": b["N_over_N0"] - q["stress_N_over_N0"], "se": b["N_over_N0_se"]}
             for q in pts for b in q["bd"] if b["status"] == "done" and np.isfinite(q.get("stress_N_over_N0", math.nan))]
-    return {"oldroyd_polymer_torque_over_gamma": trend, "bd_minus_oldroyd_torque": gaps, "bd_infinite_N": limits}
+    return {"oldroyd_polymer_torque_over_gamma": trend, "bd_minus_oldroyd_torque": gaps, "bd_infinite_N": limits,
+            "bd_second_order": second}
 
 
 def main(**overrides) -> dict:

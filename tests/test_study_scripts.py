@@ -33,7 +33,7 @@ def small_run(name: str, tmp_path, **extra) -> dict:
     if "out_root" in mod.PARAMETERS:  # the folder of the results a full run commits
         settings["out_root"] = tmp_path / "out"
     if name in ("bd_vs_oldroyd", "sheet_oldroyd", "pictures", "u_convergence", "fig3", "fig4", "fig5ab", "fig5cd",
-                "fig6", "fig7", "fig8ab", "fig8c", "filament_radius"):  # out: a directory
+                "fig6", "fig7", "fig8ab", "fig8c", "filament_radius", "advection_order"):  # out: a directory
         settings["out"] = tmp_path / "out"
     return mod.main(**settings)
 
@@ -137,6 +137,11 @@ def check_fig7(r, tmp_path):
     assert (tmp_path / "out" / "fig7.png").stat().st_size > 0
 
 
+def check_advection_order(r, tmp_path):
+    assert [q["iterations"] for q in r["points"]] == [1, 2] and "layer_density" in r
+    assert (tmp_path / "out" / "advection_order.png").stat().st_size > 0
+
+
 def check_filament_radius(r, tmp_path):
     assert {q["Gd"] for q in r["points"]} == {0.055, 0.55} and r["trend"]
     assert (tmp_path / "out" / "filament_radius.png").stat().st_size > 0
@@ -194,6 +199,8 @@ def test_every_study_script_is_covered():
 KNOWN_FAILURES = {
     "fig8ab": "the smallest body dumbbells' torque stays 0.014 below the Oldroyd-B body's with 2e4 and 8e4 "
               "dumbbells (README, Fig. 8a/b)",
+    "advection_order": "with the second-order step the mid-points still leave the layer s = 1.05-1.4 around the "
+                       "rotating spheroid (0.4-0.5 of uniform at t = 40): a second cause is open (README)",
     "fig7": "FENE shear-thinning at Gd 0.0055 not resolved: FENE minus Hookean N/N0 = -0.0008 +- 0.0009 at 4e4 "
             "dumbbells each (README, Fig. 7)",
 }
