@@ -26,7 +26,10 @@ De ≤ 1 run with two or more ensemble sizes N, the 1/N extrapolation of N/N0 an
 mean from the flow's fluctuations is O(1/N); with three sizes the 1/N law must fit, χ² p > 10⁻³)
 matches the stress form within 3 standard errors plus 0.1 γ (fig5ab.py's bound: the unseeded
 corners and the dumbbells' size); single-ensemble points are reported with their gap, not asserted
-(the comparison at the largest N alone failed at De 0.2 and 0.5: the Results section); the two Oldroyd-B
+(the comparison at the largest N alone failed at De 0.2 and 0.5: the Results section); points
+with the second-order step (``fig4-bd-it2.toml``, polymer.iterations 2) match the stress form within
+the same bound without extrapolation (it holds at De 0.5 and fails at De 0.2, where the torque
+still drifts down); the two Oldroyd-B
 forms' polymer torques agree within 10 % at De ≤ 1 (the log form's first-order splitting error at
 dt 0.025: measured on the sheet at dt 0.05 as ≤ 0.6 % of U at De ≤ 1, i.e. a few % of the polymer
 part); at the smallest De the continuum is close to its Newtonian limit η_s + η_p, N/N0 → 1 + γ and
@@ -309,10 +312,11 @@ def main(**overrides) -> dict:
     t = table(p, rows)
     show(t)
     png = figure(p, t, transients(src / "transients.csv"), _study("fig6").load(src / "maps.h5"), Path(p.out) / "fig4.png")
-    checks = check(t)
     from fem_flag.io.results import write_json
 
-    write_json({**t, **checks, "figure": png.name}, Path(p.out) / "fig4.json")
+    write_json({**t, "figure": png.name, "checks": "not passed"}, Path(p.out) / "fig4.json")  # the table, also if a check fails
+    checks = check(t)
+    write_json({**t, **checks, "figure": png.name, "checks": "passed"}, Path(p.out) / "fig4.json")
     return {**t, **checks}
 
 

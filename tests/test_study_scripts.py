@@ -201,6 +201,8 @@ KNOWN_FAILURES = {
               "dumbbells (README, Fig. 8a/b)",
     "advection_order": "with the second-order step the mid-points still leave the layer s = 1.05-1.4 around the "
                        "rotating spheroid (0.4-0.5 of uniform at t = 40): a second cause is open (README)",
+    "fig4": "at De 0.2 the second-order step's small-Gd torque drifts down and ends 0.018 below the continuum "
+            "(1.0297 +- 0.0021 against 1.0481; README, Fig. 4)",
     "fig7": "FENE shear-thinning at Gd 0.0055 not resolved: FENE minus Hookean N/N0 = -0.0008 +- 0.0009 at 4e4 "
             "dumbbells each (README, Fig. 7)",
 }
