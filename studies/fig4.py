@@ -1,8 +1,10 @@
 """The reference study's Fig. 4b–d: the small-Gd helix (Gd = 0.0055) with Hookean dumbbells against
 both Oldroyd-B forms over De = 0.1–2.
 
-Points: dumbbells at De 0.1 and 0.5 with 4·10⁴ (``studies/sweeps/fig4-bd.toml``), 0.2 (``fig6-de02-n40k.toml``,
-4·10⁴ dumbbells: with 10⁴ the point ran away), 0.5 and 2 (``fig5cd.toml``) and 1 (``fig5a.toml``),
+Points: dumbbells at De 0.1 and 0.5 with 4·10⁴ and at 0.2 and 0.5 with 1.6·10⁵
+(``studies/sweeps/fig4-bd.toml``), 0.2 with 4·10⁴ (``fig6-de02-n40k.toml``: with 10⁴ the point ran
+away), 0.5 and 2 with 10⁴ (``fig5cd.toml``), 1 with 10⁴ (``fig5a.toml``), and 0.5 and 0.2 with 4·10⁴
+and the second-order step (``fig4-bd-it2.toml``, polymer.iterations 2),
 all with fig5a.toml's coarse helix (r_f = 0.2, box 6, h_body 0.1414), γ = 0.05, dt 0.02, t = 40,
 dumbbells seeded in the cylinder r < 3 that the square box holds (the study seeds its whole box:
 the corners outside r = 3 carry ~3 % of the continuum's polymer torque, fig5ab.py).  Oldroyd-B:
