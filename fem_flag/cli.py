@@ -303,12 +303,18 @@ def main(argv: list[str] | None = None) -> int:
         format="%(asctime)s %(name)s: %(message)s",
         datefmt="%H:%M:%S",
     )
-    from .errors import Interrupted, MeshError, ResourceError, RunStopped
+    from .errors import (
+        Interrupted,
+        MeshError,
+        ResourceError,
+        RestartMismatch,
+        RunStopped,
+    )
     from .runner import OutputError
 
     try:
         return args.func(args)
-    except (SceneError, OutputError, ResourceError) as err:
+    except (SceneError, OutputError, ResourceError, RestartMismatch) as err:
         print(f"fem-flag: error: {err}", file=sys.stderr)
         return 2
     except MeshError as err:  # a valid scene gmsh cannot mesh: the keys that decide the mesh

@@ -91,3 +91,9 @@ class MeshError(RuntimeError):
 
     The message is one line; the command line adds the scene's geometry and mesh keys and exits
     with status 2 (change ``mesh.h_body``/``mesh.growth`` or the geometry)."""
+
+
+class RestartMismatch(ValueError):
+    """A checkpoint that cannot continue this run: written on another mesh (a rebuilt mesh need not
+    be the same: gmsh's output can differ between builds of one cache key).  The message is one line
+    naming both meshes; the command line exits with status 2."""

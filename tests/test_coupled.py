@@ -11,9 +11,9 @@ import numpy as np
 import pytest
 
 from fem_flag.cases import couette_setup, coupled_setup
-from fem_flag.errors import PolymerBlowUp
-from fem_flag.io.checkpoint import read_checkpoint
-from fem_flag.models.dumbbells import params_from_scene
+from fem_flag.errors import PolymerBlowUp, RestartMismatch
+from fem_flag.io.checkpoint import read_checkpoint, restore_generator
+from fem_flag.models.dumbbells import mesh_meta, params_from_scene, simulate
 from fem_flag.polymer.engine import BLOW_UP_REASONS, CoupledEngine
 from fem_flag.polymer.params import PolymerParams
 from fem_flag.polymer.stress import helical_bins, kramers_kirkwood
@@ -148,6 +148,28 @@ def test_restart_is_bit_identical(helix, tmp_path, model):
         assert np.array_equal(v, rest.series[k]), k
     if model == "fene":  # the corrector keeps |Q| < Q_m
         assert np.all(np.einsum("ij,ij->i", full.state["Q"], full.state["Q"]) < 40.0)
+
+
+def test_restart_on_another_mesh_is_refused_in_one_line(helix, tmp_path):
+    # a checkpoint's cell indices refer to its mesh: a rebuilt mesh (gmsh can differ between builds
+    # of one cache key) must be refused before any step, naming both meshes
+    ck = tmp_path / "ck.h5"
+    simulate_coupled(params=_params(t_end=0.04, dumbbells=300), progress=False, setup=helix, checkpoint=ck)
+    c = read_checkpoint(ck)
+    assert c["meta"]["mesh"] == mesh_meta(helix.evaluator.mesh)
+    c["rng"], c["path"] = restore_generator(c["rng_state"]), ck
+    c["meta"]["mesh"] = {**c["meta"]["mesh"], "cells": c["meta"]["mesh"]["cells"] + 1, "sha256": "0" * 16}
+    with pytest.raises(RestartMismatch, match="written on another mesh") as err:
+        simulate(helix, _params(t_end=0.08, dumbbells=300), restart=c, progress=False)
+    assert "\n" not in str(err.value)
+    c["meta"].pop("mesh")  # a checkpoint of an earlier layout (no mesh record) still resumes
+    assert simulate(helix, _params(t_end=0.08, dumbbells=300), restart=c, progress=False).state["step"] == 4
+    c = read_checkpoint(ck)  # ... unless its cell indices do not exist in this mesh
+    c["rng"], c["path"] = restore_generator(c["rng_state"]), ck
+    c["meta"].pop("mesh")
+    c["state"]["cells"] = c["state"]["cells"] + helix.evaluator.mesh.t.shape[1]
+    with pytest.raises(RestartMismatch, match="written on another mesh"):
+        simulate(helix, _params(t_end=0.08, dumbbells=300), restart=c, progress=False)
 
 
 def test_control_variate_is_uncoupled_and_starts_as_the_polymer_part(helix):

@@ -14,6 +14,7 @@ continues bit-identically.
 
 from __future__ import annotations
 
+import hashlib
 import logging
 import math
 import time
@@ -21,7 +22,7 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
-from fem_flag.errors import PolymerBlowUp
+from fem_flag.errors import PolymerBlowUp, RestartMismatch
 from fem_flag.operations import March, Operation, ProgressBar, Window
 from fem_flag.polymer.engine import CoupledEngine, CoupledSetup, CoupledState
 from fem_flag.polymer.params import PolymerParams
@@ -90,6 +91,14 @@ def params_meta(params: PolymerParams) -> dict:
     return {k: v for k, v in asdict(params).items() if k not in ("checkpoint_every", "t_end")}
 
 
+def mesh_meta(mesh) -> dict:
+    """The mesh a checkpoint's dumbbell state refers to (its cell indices): cell and node counts and
+    a digest of the node coordinates and the connectivity."""
+    h = hashlib.sha256(np.ascontiguousarray(mesh.p).tobytes())
+    h.update(np.ascontiguousarray(mesh.t).tobytes())
+    return {"cells": int(mesh.t.shape[1]), "nodes": int(mesh.p.shape[1]), "sha256": h.hexdigest()[:16]}
+
+
 class DumbbellStepper:
     """One coupled step per ``advance``; observables at the start of the step (time t_n)."""
 
@@ -101,6 +110,15 @@ class DumbbellStepper:
             if restart["meta"].get("params") != params_meta(params):
                 raise ValueError(f"restart: checkpoint {restart.get('path')} was written with different params "
                                  f"({restart['meta'].get('params')})")
+            here, there = mesh_meta(engine.setup.evaluator.mesh), restart["meta"].get("mesh")
+            if there is None:  # an earlier layout records no mesh: its cell indices must at least exist here
+                top = int(np.max(restart["state"]["cells"], initial=-1))
+                there = {"cells": f"> {top}", "sha256": "unrecorded"} if top >= here["cells"] else here
+            if there != here:  # its cell indices would point into another mesh
+                raise RestartMismatch(
+                    f"checkpoint {restart.get('path')} was written on another mesh ({there['cells']} cells, "
+                    f"{there['sha256']}; this run's: {here['cells']} cells, {here['sha256']}): resume with the mesh "
+                    "it was written on (the first run's mesh cache, e.g. FEM_FLAG_MESH_DIR)")
             st = restart["state"]
             self.state = CoupledState(rc=np.ascontiguousarray(st["rc"]), Q=np.ascontiguousarray(st["Q"]),
                                       cells=np.ascontiguousarray(st["cells"]), Q_eq=st.get("Q_eq"),
@@ -156,7 +174,8 @@ class DumbbellStepper:
                     state={"rc": s.rc, "Q": s.Q, "cells": s.cells, "Q_eq": s.Q_eq, "cells_eq": s.cells_eq,
                            "rc_eq": s.rc_eq},
                     series=series, rng_state=self.rng.bit_generator.state,
-                    meta={"params": params_meta(self.params), "diagnostics": self.engine.diagnostics})
+                    meta={"params": params_meta(self.params), "diagnostics": self.engine.diagnostics,
+                          "mesh": mesh_meta(self.engine.setup.evaluator.mesh)})
 
 
 class OnStep(Operation):
