@@ -17,7 +17,8 @@ Gd = 0.0035 over the major semi-axis, 2·10⁴ dumbbells, dt 0.02, t = 40) with 
 
 Committed: ``studies/results/advection-order/`` (the sweep's table, ``profile.csv`` the mid-points'
 number density at t = 40 in shells of the level set s = sqrt(x²/b² + ρ²/a²) over its uniform value,
-``transients.csv``).
+``transients.csv``; ``diagnostics.csv`` the same profile for the tests of the second cause,
+``near-surface-tracers.toml`` and ``near-surface-coupling.toml``, reported, not asserted).
 
 What the runs show: the second-order step raises the torque towards the continuum (N/N0 1.0320 ±
 0.0006 → 1.0405 ± 0.0020 against 1.0477; on the helix at De 0.5, 1.0379 → 1.0439 ± 0.0006 against
@@ -46,6 +47,10 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parent
 sweep = ROOT / "sweeps" / "advection-order.toml"
+# the tests of the second cause (reported, not asserted): the dumbbells as tracers on two meshes, and
+# the coupled dumbbells with self-exclusion on and off
+diagnostics = {"tracers": ROOT / "sweeps" / "near-surface-tracers.toml",
+               "coupling": ROOT / "sweeps" / "near-surface-coupling.toml"}
 oldroyd = ROOT / "results" / "fig8" / "fig8-oldroyd.csv"  # the Oldroyd-B body at De 0.5 (fig8ab.py)
 semi_axes = (1.0, 0.35)  # the spheroid's (b, a) [major semi-axis units]
 period = 4.0  # the box's x period [b]
@@ -57,7 +62,7 @@ out = ROOT / "results" / "advection-order"
 report_only = False
 full = True  # False: the committed tables, figure and checks only
 
-PARAMETERS = ("sweep", "oldroyd", "semi_axes", "period", "region_radius", "shells", "runs", "tables", "out",
+PARAMETERS = ("sweep", "diagnostics", "oldroyd", "semi_axes", "period", "region_radius", "shells", "runs", "tables", "out",
               "report_only", "full")
 SMALL = {"full": False}
 
@@ -105,7 +110,20 @@ def run(p) -> dict:
                 prof += [{"iterations": it, "t": float(h.attrs["t"]), **r} for r in profile(p, h["state/rc"][:])]
             s = json.loads((d / "results.json").read_text())["series"]
             tr += [{"iterations": it, "t": t, "N_over_N0": n} for t, n in zip(s["t"], s["N_over_N0"])]
-        for name, data in (("profile.csv", prof), ("transients.csv", tr)):
+        diag = []
+        for name, path in p.diagnostics.items():
+            sweep_rows({name: path}, runs=p.runs, tables=p.tables, out=p.out, full=True, report_only=p.report_only)
+            for values, d in point_dirs(Path(p.runs) / Path(path).stem):
+                if not (d / "results.json").exists():
+                    continue
+                sc = json.loads((d / "results.json").read_text())["scene"]
+                tag = {"sweep": name, "h_body": sc["mesh"]["h_body"], "gamma": sc["polymer"]["gamma"],
+                       "self_exclusion": sc["polymer"]["self_exclusion"]}
+                with h5py.File(d / "checkpoint.h5", "r") as h:
+                    diag += [{**tag, "t": float(h.attrs["t"]), **r} for r in profile(p, h["state/rc"][:])]
+        for name, data in (("profile.csv", prof), ("transients.csv", tr), ("diagnostics.csv", diag)):
+            if not data:
+                continue
             with (Path(p.out) / name).open("w", newline="") as fh:
                 w = csv.DictWriter(fh, fieldnames=list(data[0]))
                 w.writeheader()
@@ -142,7 +160,8 @@ def table(p, rows: dict) -> dict:
             q["drift"], q["drift_se"] = m2 - m1, math.hypot(s1, s2)
             q["profile"] = [x for x in prof if x["iterations"] == it]
         pts.append(q)
-    return {"points": pts, "oldroyd_N_over_N0": ob}
+    diag = read_csv(src / "diagnostics.csv") if (src / "diagnostics.csv").exists() else []
+    return {"points": pts, "oldroyd_N_over_N0": ob, "diagnostics": diag}
 
 
 def show(t: dict) -> None:
@@ -155,6 +174,11 @@ def show(t: dict) -> None:
               f"minus 10–20) {q['drift']:+.4f} ± {q['drift_se']:.4f}, wall {q['wall_s']:.0f} s")
         print("   density by shell: " + "; ".join(f"s {x['s_lo']:g}–{x['s_hi']:g}: {x['density']:.3f} ± {x['density_se']:.3f}"
                                                for x in q["profile"]))
+    runs = sorted({(x["sweep"], x["h_body"], x["gamma"], x["self_exclusion"]) for x in t["diagnostics"]})
+    for key in runs:  # the tests of the second cause (iterations 2)
+        sel = [x for x in t["diagnostics"] if (x["sweep"], x["h_body"], x["gamma"], x["self_exclusion"]) == key]
+        print(f"{key[0]}: h_body {key[1]:g}, γ {key[2]:g}, self-exclusion {key[3]}: " + "; ".join(
+            f"s {x['s_lo']:g}–{x['s_hi']:g}: {x['density']:.3f} ± {x['density_se']:.3f}" for x in sel))
 
 
 # %% [markdown]
