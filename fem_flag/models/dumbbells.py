@@ -104,17 +104,18 @@ class DumbbellStepper:
 
     def __init__(self, engine: CoupledEngine, params: PolymerParams, restart: dict | None = None):
         self.engine, self.params, self.dt = engine, params, params.dt
+        self.mesh = mesh_meta(engine.setup.evaluator.mesh)  # once: recorded in every checkpoint
         self.n_steps = params.n_steps
         self.series: dict = {"t": []}
         if restart is not None:
             if restart["meta"].get("params") != params_meta(params):
                 raise ValueError(f"restart: checkpoint {restart.get('path')} was written with different params "
                                  f"({restart['meta'].get('params')})")
-            here, there = mesh_meta(engine.setup.evaluator.mesh), restart["meta"].get("mesh")
-            if there is None:  # an earlier layout records no mesh: its cell indices must at least exist here
-                top = int(np.max(restart["state"]["cells"], initial=-1))
-                there = {"cells": f"> {top}", "sha256": "unrecorded"} if top >= here["cells"] else here
-            if there != here:  # its cell indices would point into another mesh
+            here, there = self.mesh, restart["meta"].get("mesh")
+            top = int(np.max(restart["state"]["cells"], initial=-1))
+            if there is None and top >= here["cells"]:  # an earlier layout records no mesh: check its cell indices
+                there = {"cells": f"> {top}", "sha256": "unrecorded"}
+            if there is not None and there != here:  # its cell indices would point into another mesh
                 raise RestartMismatch(
                     f"checkpoint {restart.get('path')} was written on another mesh ({there['cells']} cells, "
                     f"{there['sha256']}; this run's: {here['cells']} cells, {here['sha256']}): resume with the mesh "
@@ -175,7 +176,7 @@ class DumbbellStepper:
                            "rc_eq": s.rc_eq},
                     series=series, rng_state=self.rng.bit_generator.state,
                     meta={"params": params_meta(self.params), "diagnostics": self.engine.diagnostics,
-                          "mesh": mesh_meta(self.engine.setup.evaluator.mesh)})
+                          "mesh": self.mesh})
 
 
 class OnStep(Operation):
