@@ -29,7 +29,7 @@ below fails and the test marks it as a known failure.
 Checks (physics): with the second-order step the mid-points stay uniform next to the surface
 (every shell s < 1.4 within 3 Poisson standard errors of 1: an incompressible flow keeps a uniform
 seeding uniform), the torque does not drift (the mean over t = 30–40 within 3σ of that over 10–20,
-σ from 5 batch means each), and the torque matches the Oldroyd-B body (Fig. 8a's continuum line)
+σ from each window's autocorrelation time, ``fem_flag.stats.mean_and_error``), and the torque matches the Oldroyd-B body (Fig. 8a's continuum line)
 within 3 standard errors plus 0.1 γ (fig5ab.py's bound); with the Euler step the layer s < 1.2 is
 emptier than with the second-order one by more than 3σ (the spiral).
 """
@@ -135,13 +135,8 @@ def run(p) -> dict:
 # ## Table
 
 # %%
-def _batch(y: np.ndarray, n: int = 5) -> tuple[float, float]:
-    """Mean of ``y`` and its standard error from ``n`` batch means."""
-    means = np.array([c.mean() for c in np.array_split(y, n)])
-    return float(y.mean()), float(means.std(ddof=1) / math.sqrt(n))
-
-
 def table(p, rows: dict) -> dict:
+    from fem_flag.stats import mean_and_error
     from fem_flag.studies.figsweeps import read_csv, value
 
     src = Path(p.out) if p.full else Path(p.tables)
@@ -156,8 +151,8 @@ def table(p, rows: dict) -> dict:
             q["N_over_N0"], q["N_over_N0_se"], q["N_over_N0_reliable"] = value(r, "N_over_N0")
             t = np.array([x["t"] for x in tr if x["iterations"] == it])
             n = np.array([x["N_over_N0"] for x in tr if x["iterations"] == it])
-            (m1, s1), (m2, s2) = _batch(n[(t >= 10) & (t < 20)]), _batch(n[(t >= 30) & (t <= 40)])
-            q["drift"], q["drift_se"] = m2 - m1, math.hypot(s1, s2)
+            early, late = mean_and_error(n[(t >= 10) & (t < 20)]), mean_and_error(n[(t >= 30) & (t <= 40)])
+            q["drift"], q["drift_se"] = late["mean"] - early["mean"], math.hypot(early["se"], late["se"])
             q["profile"] = [x for x in prof if x["iterations"] == it]
         pts.append(q)
     diag = read_csv(src / "diagnostics.csv") if (src / "diagnostics.csv").exists() else []
