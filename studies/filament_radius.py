@@ -81,19 +81,19 @@ def table(p, rows: dict) -> dict:
             e = {"r_f": float(setting(r, p.sweeps[name], "geometry.filament_radius")),
                  "h_body": float(setting(r, p.sweeps[name], "mesh.h_body")), "status": r["status"],
                  "reason": r.get("reason"), "wall_s": r.get("wall_seconds")}
+            e["gamma"] = float(setting(r, p.sweeps[name], "polymer.gamma"))
             if r["status"] == "done":
                 e["N0"], e["U0"] = float(r["N0"]), float(r["U0"])
                 for o in OBS:
                     e[o], e[f"{o}_se"], e[f"{o}_reliable"] = value(r, o)
             out.setdefault(gd, []).append(e)
-    gamma = 0.05
     for es in out.values():
         es.sort(key=lambda e: -e["r_f"])
         for e in es:
             if e["status"] == "done":
-                e["polymer_torque_over_gamma"] = (e["N_over_N0"] - 1) / gamma
-                e["polymer_torque_over_gamma_se"] = e["N_over_N0_se"] / gamma
-    return {"gamma": gamma, "points": [{"Gd": g, "radii": out.get(g, [])} for g in sorted(out)]}
+                e["polymer_torque_over_gamma"] = (e["N_over_N0"] - 1) / e["gamma"]
+                e["polymer_torque_over_gamma_se"] = e["N_over_N0_se"] / e["gamma"]
+    return {"points": [{"Gd": g, "radii": out.get(g, [])} for g in sorted(out)]}
 
 
 def show(t: dict) -> None:
