@@ -239,7 +239,6 @@ def check(t: dict) -> dict:
 
 
 def main(**overrides) -> dict:
-    from fem_flag.io.results import write_json
     from fem_flag.studies.figsweeps import read_csv
 
     p = settings(**overrides)
@@ -248,10 +247,9 @@ def main(**overrides) -> dict:
     show(t)
     src = Path(p.out) if p.full else Path(p.tables)
     png = figure(p, t, read_csv(src / "transients.csv"), Path(p.out) / "advection_order.png")
-    write_json({**t, "figure": png.name, "checks": "not passed"}, Path(p.out) / "advection_order.json")
-    checks = check(t)
-    write_json({**t, **checks, "figure": png.name, "checks": "passed"}, Path(p.out) / "advection_order.json")
-    return {**t, **checks}
+    from fem_flag.studies import literate
+
+    return literate.checked(t, check, Path(p.out) / "advection_order.json", figure=png.name)
 
 
 if __name__ == "__main__":

@@ -314,12 +314,9 @@ def main(**overrides) -> dict:
     t = table(p, rows)
     show(t)
     png = figure(p, t, transients(src / "transients.csv"), _study("fig6").load(src / "maps.h5"), Path(p.out) / "fig4.png")
-    from fem_flag.io.results import write_json
+    from fem_flag.studies import literate
 
-    write_json({**t, "figure": png.name, "checks": "not passed"}, Path(p.out) / "fig4.json")  # the table, also if a check fails
-    checks = check(t)
-    write_json({**t, **checks, "figure": png.name, "checks": "passed"}, Path(p.out) / "fig4.json")
-    return {**t, **checks}
+    return literate.checked(t, check, Path(p.out) / "fig4.json", figure=png.name)
 
 
 if __name__ == "__main__":

@@ -240,12 +240,9 @@ def main(**overrides) -> dict:
     tr = transients(src / "transients.csv")
     maps = _fig6().load(src / "maps.h5")
     png = figure(p, t, tr, maps, Path(p.out) / "fig7.png")
-    from fem_flag.io.results import write_json
+    from fem_flag.studies import literate
 
-    write_json({**t, "figure": png.name, "checks": "not passed"}, Path(p.out) / "fig7.json")  # the table, also if a check fails
-    checks = check(t)
-    write_json({**t, **checks, "figure": png.name, "checks": "passed"}, Path(p.out) / "fig7.json")
-    return {**t, **checks}
+    return literate.checked(t, check, Path(p.out) / "fig7.json", figure=png.name)
 
 
 if __name__ == "__main__":

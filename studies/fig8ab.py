@@ -25,7 +25,7 @@ flagellum in ``fig5cd.py`` and compared with the flagellum's at De = 0.5 (``fig5
 
 Checks (physics): the smallest dumbbells, extrapolated in 1/N to infinitely many over the ensemble
 sizes run (2·10⁴ and 8·10⁴, ``fig8-rotation-n80k.toml``; the 2·10⁴ run alone was 0.016 below the
-continuum, the sign and size of the helix's finite-ensemble gap, fig4.py), reproduce the Oldroyd-B
+continuum, and 8·10⁴ did not close the gap: README, the near-surface loss), reproduce the Oldroyd-B
 torque within 3 standard errors plus 0.1 γ (as in fig5ab.py: the dumbbells' finite size, and the unseeded box outside r = 3); the
 polymer torque and drag fall at large Gd (the largest Gd's N/N0 − 1 and D/D0 − 1 below half the
 smallest's); both stay above the solvent's (N/N0, D/D0 > 1 − 3σ: dumbbells only add stress).
@@ -246,12 +246,9 @@ def main(**overrides) -> dict:
     t = table(p, rows)
     show(t)
     png = figure(p, t, transients(src / "transients.csv"), Path(p.out) / "fig8ab.png")
-    from fem_flag.io.results import write_json
+    from fem_flag.studies import literate
 
-    write_json({**t, "figure": png.name, "checks": "not passed"}, Path(p.out) / "fig8ab.json")  # the table, also if a check fails
-    checks = check(t)
-    write_json({**t, **checks, "figure": png.name, "checks": "passed"}, Path(p.out) / "fig8ab.json")
-    return {**t, **checks}
+    return literate.checked(t, check, Path(p.out) / "fig8ab.json", figure=png.name)
 
 
 if __name__ == "__main__":

@@ -39,3 +39,15 @@ def figure_cli(main: Callable[..., object], doc: str, argv: list[str] | None = N
     ap.add_argument("--report", action="store_true", help="tables, figures and checks from disk; run nothing")
     a = ap.parse_args(argv)
     return main(runs=Path(a.runs), report_only=a.report)
+
+
+def checked(table: dict, check: Callable[[dict], dict], path: str | Path, **extra) -> dict:
+    """Write ``table`` (with ``extra``, e.g. the figure's name) to the JSON file ``path``, then run
+    ``check(table)`` and write it again with the checks' results: the table is on disk also when a
+    physics check fails (``"checks": "not passed"``, and the AssertionError propagates)."""
+    from fem_flag.io.results import write_json
+
+    write_json({**table, **extra, "checks": "not passed"}, path)
+    checks = check(table)
+    write_json({**table, **checks, **extra, "checks": "passed"}, path)
+    return {**table, **checks}
