@@ -26,7 +26,7 @@ from .io.writers import BreakdownWriter, CheckpointWriter
 from .models import CoupledResult, simulate
 from .models.dumbbells import OnStep
 from .operations import Operation, SignalStop
-from .scene import Scene, load_scene
+from .scene import LATER_KEYS, Scene, load_scene
 
 logger = logging.getLogger(__name__)
 
@@ -96,6 +96,9 @@ def read_resume(out: Path, scene: Scene) -> dict:
     stored = ck["meta"].get("scene")
     if stored is None:
         raise OutputError(f"--resume: {path} records no scene: it was not written by fem-flag run")
+    for (section, key), default in LATER_KEYS.items():  # written before the key existed: its default
+        if isinstance(stored.get(section), dict):
+            stored[section].setdefault(key, default)
     diff = [d for d in _differences(stored, scene.to_dict())
             if not (d == "time.t_end" or d.startswith("output.") or d == "output")]
     if diff:

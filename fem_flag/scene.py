@@ -34,6 +34,7 @@ Stable keys (more may be added, unknown keys are errors)::
     lateral_boundary = "zero-gradient" | "no-slip" | "rotlet"   # rotlet: Newtonian helix, unbounded far field
     penalty = 1e-7                     # ε of the body penalty term, in [1e-12, 1)
     solver = "auto" | "direct" | "schur-cg" | "minres"
+    grad_div = 0.0                     # g of the grad-div term g∫(∇·u)(∇·v), ≥ 0 (Newtonian, dumbbells)
     [polymer]
     model = "none" | "oldroyd-b" | "hookean" | "fene" | "auto"   # auto: fem_flag.auto picks
     De = 1.0                           # λ_H ω          (dumbbell models)
@@ -185,6 +186,10 @@ class MeshSpec(_Strict):
 #: off by 2e-7 at 1e-11, 5e-7 at 1e-12, 1e-5 at 1e-13, 5e-3 at 1e-16 and has the wrong sign at 1e-20.
 PENALTY_MIN = 1e-12
 
+#: Scene keys added after sweeps' run directories were keyed by :meth:`Scene.hash`, with their
+#: defaults: left out of the hash at the default (a scene that does not set them hashes as before).
+LATER_KEYS = {("flow", "grad_div"): 0.0}
+
 
 class FlowSpec(_Strict):
     # rotlet: zero-gradient plus the unbounded rotlet far field (Newtonian helix; fem_flag.fem.farfield)
@@ -192,9 +197,15 @@ class FlowSpec(_Strict):
     # measured: ε = 1e-6 leaves the helix torque 0.1–0.2 % low, 1e-7 about 0.02 %
     penalty: Annotated[Float, Field(gt=0, lt=1)] = 1e-7
     solver: Literal["auto", "direct", "schur-cg", "minres"] = "auto"
+    # g ∫ (∇·u)(∇·v): makes the particles' Taylor–Hood velocity closer to divergence-free
+    # (fem_flag.fem.stokes; the measured trade in README, Results)
+    grad_div: Annotated[Float, Field(ge=0)] = 0.0
 
     @model_validator(mode="after")
     def _check(self):
+        if self.grad_div > 0 and self.solver == "schur-cg":
+            raise ValueError(f"flow.grad_div = {self.grad_div!r}: solver 'schur-cg' cannot take it (it couples the "
+                             "velocity components); use 'direct', 'minres' or 'auto'")
         if self.penalty < PENALTY_MIN:
             raise ValueError(f"flow.penalty = {self.penalty!r}: must be ≥ {PENALTY_MIN:g}: below it the penalty "
                              "force (1/ε)(u − u_B) is lost to round-off (the torque is off by 1e-5 at 1e-13 and "
@@ -418,9 +429,14 @@ class Scene(_Strict):
             if "lateral_boundary" in self.flow.model_fields_set or "solver" in self.flow.model_fields_set:
                 raise ValueError("flow: sheet scenes have no-slip walls moving at the force-free speed and a direct "
                                  "2-D solve; only flow.penalty applies")
+            if self.flow.grad_div > 0:
+                raise ValueError("flow.grad_div: not built for the 2-D sheet; only flow.penalty applies")
             if self.polymer.model == "oldroyd-b" and self.time is None:
                 raise ValueError("time: polymer.model = 'oldroyd-b' needs [time] dt and t_end")
             return self._builder_rules()
+        if self.flow.grad_div > 0 and self.polymer.model == "oldroyd-b":
+            raise ValueError("flow.grad_div: not built for the Oldroyd-B solver (it transports no particles); "
+                             "use it with polymer.model = 'none', 'hookean' or 'fene'")
         if self.flow.lateral_boundary == "rotlet" and (self.geometry.kind != "helix" or self.polymer.model != "none"):
             raise ValueError("flow.lateral_boundary = 'rotlet' is built for the Newtonian helix "
                              "(geometry.kind = 'helix', polymer.model = 'none')")
@@ -493,8 +509,13 @@ class Scene(_Strict):
         return self.model_dump(mode="json")
 
     def hash(self) -> str:
-        """Stable 16-hex-digit hash of the scene content."""
-        return hashlib.sha256(json.dumps(self.to_dict(), sort_keys=True).encode()).hexdigest()[:16]
+        """Stable 16-hex-digit hash of the scene content.  Keys added after the first run directories
+        (:data:`LATER_KEYS`) are left out while at their defaults, so those directories keep their keys."""
+        d = self.to_dict()
+        for (section, key), default in LATER_KEYS.items():
+            if isinstance(d.get(section), dict) and d[section].get(key) == default:
+                del d[section][key]
+        return hashlib.sha256(json.dumps(d, sort_keys=True).encode()).hexdigest()[:16]
 
     def with_updates(self, **sections) -> "Scene":
         """A copy with some keys replaced, e.g. ``with_updates(mesh={'h_body': 0.02})``; revalidated."""

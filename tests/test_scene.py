@@ -34,6 +34,11 @@ BAD = [
     ({"geometry": HELIX, "flow": {"solver": "lu"}}, "flow.solver"),
     ({"geometry": HELIX, "flow": {"penalty": 0.0}}, "flow.penalty"),
     ({"geometry": HELIX, "flow": {"lateral_boundary": "slip"}}, "flow.lateral_boundary"),
+    ({"geometry": HELIX, "flow": {"grad_div": -1.0}}, "flow.grad_div"),
+    ({"geometry": HELIX, "flow": {"grad_div": 1.0, "solver": "schur-cg"}}, "schur-cg' cannot take it"),
+    ({"geometry": HELIX, "flow": {"grad_div": 1.0}, "polymer": {"model": "oldroyd-b", "De": 1.0, "gamma": 0.05},
+      "time": {"dt": 0.02, "t_end": 1.0}},
+     "not built for the Oldroyd-B solver"),
     ({"geometry": HELIX, "polymer": {"model": "maxwell"}}, "polymer.model"),
     ({}, "missing key 'geometry'"),
 ]
@@ -57,6 +62,20 @@ def test_embedded_scenes_load_and_hash_stably():
         assert s.hash() == load_scene(n).hash()
     a = load_scene("helix-newtonian")
     assert a.with_updates(mesh={"h_body": a.mesh.h_body * 0.75}).hash() != a.hash()
+
+
+def test_later_keys_at_their_defaults_keep_the_hash():
+    # Run directories are keyed by Scene.hash: a key added later (flow.grad_div) must not change the
+    # hash of a scene that leaves it at its default, and must change it when set.
+    a = load_scene("spheroid-rotation")
+    assert a.with_updates(flow={"grad_div": 0.0}).hash() == a.hash()
+    assert a.with_updates(flow={"grad_div": 3.0}).hash() != a.hash()
+    d = a.to_dict()
+    del d["flow"]["grad_div"]  # the dump before the key existed
+    import hashlib
+    import json
+
+    assert hashlib.sha256(json.dumps(d, sort_keys=True).encode()).hexdigest()[:16] == a.hash()
 
 
 def test_unknown_scene_name():

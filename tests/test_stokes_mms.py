@@ -64,7 +64,7 @@ def force(x):
     return np.array([-sum(t.laplacian(*x) for t in comp) + grad_p[i] for i, comp in enumerate(U_TERMS)])
 
 
-def solve_level(n):
+def solve_level(n, grad_div=0.0):
     m = MeshTet.init_tensor(np.linspace(0, LX, n + 1), np.linspace(0, 1, n + 1), np.linspace(0, 1, n + 1))
     # jiggle interior nodes by 15 % of the spacing so the mesh is not
     # structured (structured meshes superconverge in pressure)
@@ -77,7 +77,7 @@ def solve_level(n):
     walls = m.facets_satisfying(
         lambda x: np.isclose(x[1], 0) | np.isclose(x[1], 1) | np.isclose(x[2], 0) | np.isclose(x[2], 1)
     )
-    prob = assemble_stokes(m, body_cells=[], penalty=1.0, period=LX, no_slip_facets=walls)
+    prob = assemble_stokes(m, body_cells=[], penalty=1.0, period=LX, no_slip_facets=walls, grad_div=grad_div)
     load = np.array(
         [asm(LinearForm(lambda v, w, i=i: force(w.x)[i] * v), prob.ubasis) for i in range(3)]
     )
@@ -112,8 +112,8 @@ def solve_level(n):
     )
 
 
-def rates(levels):
-    errs = np.array([solve_level(n) for n in levels])
+def rates(levels, grad_div=0.0):
+    errs = np.array([solve_level(n, grad_div) for n in levels])
     return np.log(errs[:-1] / errs[1:]) / np.log(np.array(levels[1:]) / np.array(levels[:-1])), errs
 
 
@@ -209,3 +209,67 @@ def test_direct_back_solves_are_bit_reproducible():
     s = make_solver(prob, "direct")
     x1, x2 = s.solve(rhs), s.solve(rhs)
     assert np.array_equal(x1, x2)
+
+
+def test_grad_div_is_consistent():
+    # The grad-div term g∫(∇·u)(∇·v) vanishes for the exact (divergence-free) solution, so the
+    # velocity keeps its orders 3 (L2) and 2 (H1) on the coarse levels, within the same ±0.3 as
+    # without it (an inconsistent term, e.g. a wrong sign of a coupling block, stalls the orders).
+    r, errs = rates([4, 8], grad_div=1.0)
+    assert abs(r[0, 0] - 3) < 0.3, (r, errs)
+    assert abs(r[0, 1] - 2) < 0.3, (r, errs)
+
+
+def test_plane_couette_with_moving_wall_and_grad_div():
+    # The wall lifting carries the grad-div columns: u = (y, 0, 0) is divergence-free and in the
+    # P2 space, so it stays exact to round-off with g = 10.
+    m = MeshTet.init_tensor(np.linspace(0, LX, 5), np.linspace(0, 1, 5), np.linspace(0, 1, 4))
+    walls = m.facets_satisfying(lambda x: np.isclose(x[1], 0) | np.isclose(x[1], 1))
+    prob = assemble_stokes(m, body_cells=[], penalty=1.0, period=LX, no_slip_facets=walls, grad_div=10.0)
+
+    def wall(x):
+        return np.vstack([x[1], 0 * x[1], 0 * x[1]])
+
+    u, p = prob.expand(make_solver(prob, "direct").solve(prob.rhs(wall_velocity=wall)), wall_velocity=wall)
+    x = prob.ubasis.doflocs
+    assert np.abs(u[0] - x[1]).max() < 1e-10 and np.abs(u[1:]).max() < 1e-10
+
+
+def _point_pair_divergence(g):
+    """‖∇·u_h‖/‖∇u_h‖ of the flow of a contracting point-force pair (a dumbbell's spread loads)."""
+    from fem_flag.fem.points import PointEvaluator
+
+    n = 6
+    m = MeshTet.init_tensor(np.linspace(0, LX, n + 1), np.linspace(0, 1, n + 1), np.linspace(0, 1, n + 1))
+    walls = m.facets_satisfying(
+        lambda x: np.isclose(x[1], 0) | np.isclose(x[1], 1) | np.isclose(x[2], 0) | np.isclose(x[2], 1))
+    prob = assemble_stokes(m, body_cells=[], penalty=1.0, period=LX, no_slip_facets=walls, grad_div=g)
+    ev = PointEvaluator(m, period=LX)
+    beads = np.array([[0.70, 0.45, 0.52], [0.78, 0.55, 0.47]])
+    F = np.array([[1.0, 1.25, -0.6], [-1.0, -1.25, 0.6]])  # on the fluid: +F at bead 1, −F at bead 2
+    load = ev.spread(F, located=ev.locate(beads), n_dofs=prob.n_u, basis_kind="P2")
+    u, _ = prob.expand(make_solver(prob, "direct").solve(prob.rhs(load=load)))
+    b = prob.ubasis
+
+    grads = [b.interpolate(u[i]).grad for i in range(3)]
+    div = sum(grads[i][i] for i in range(3))
+    dx = b.dx
+    return float(np.sqrt(np.sum(div**2 * dx)) / np.sqrt(sum(np.sum(gr**2 * dx) for gr in grads)))
+
+
+def test_grad_div_reduces_the_divergence_of_point_forced_flow():
+    # Taylor–Hood velocities are only weakly divergence-free; a point-forced flow has an element-scale
+    # divergence (fem_flag.fem.stokes).  The grad-div term penalises ‖∇·u_h‖²: the relative
+    # divergence must fall monotonically with g and by at least 2× at g = 10 (measured on the
+    # spheroid's dumbbell flow: 8× in the shells next to the body; a term that is not assembled or
+    # not coupled leaves it unchanged).
+    r = [_point_pair_divergence(g) for g in (0.0, 1.0, 10.0)]
+    assert r[0] > r[1] > r[2], r
+    assert r[2] < 0.5 * r[0], r
+
+
+def test_schur_cg_refuses_grad_div():
+    m = MeshTet.init_tensor(np.linspace(0, LX, 3), np.linspace(0, 1, 3), np.linspace(0, 1, 3))
+    prob = assemble_stokes(m, body_cells=[], penalty=1.0, period=LX, grad_div=1.0)
+    with pytest.raises(ValueError, match="schur-cg cannot take grad_div"):
+        make_solver(prob, "schur-cg")

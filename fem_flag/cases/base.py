@@ -94,7 +94,8 @@ class Case:
         """The scene's Taylor–Hood operator on ``bm``."""
         return assemble_stokes(bm.mesh, body_cells=bm.mesh.subdomains["body"],
                                penalty=scene.flow.penalty if penalty is None else penalty,
-                               period=bm.period, no_slip_facets=self.walls(scene, bm))
+                               period=bm.period, no_slip_facets=self.walls(scene, bm),
+                               grad_div=scene.flow.grad_div)
 
     def factored(self, scene, bm, solver_kind: str | None = None) -> tuple[StokesProblem, object, dict]:
         """Assemble and factor, timed."""

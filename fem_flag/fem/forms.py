@@ -22,7 +22,7 @@ from skfem.helpers import dot, grad
 
 logger = logging.getLogger(__name__)
 
-__all__ = ["laplace", "mass", "one", "divergence", "grad_test", "grad_trial", "facet_normal"]
+__all__ = ["laplace", "mass", "one", "divergence", "grad_div", "grad_test", "grad_trial", "facet_normal"]
 
 
 @BilinearForm
@@ -51,6 +51,17 @@ def divergence(i: int) -> BilinearForm:
         return u.grad[i] * q
 
     return d_i
+
+
+def grad_div(i: int, j: int) -> BilinearForm:
+    """∫ ∂_j u ∂_i v: trial u (velocity component j), test v (component i); summed over i, j with a
+    factor g it is the grad-div term g ∫ (∇·u)(∇·v)."""
+
+    @BilinearForm
+    def f(u, v, w):
+        return u.grad[j] * v.grad[i]
+
+    return f
 
 
 def grad_test(j: int) -> BilinearForm:

@@ -316,11 +316,12 @@ def solve_many(solver: Solver, rhs: np.ndarray) -> np.ndarray:
     return np.column_stack([solver.solve(rhs[:, j]) for j in range(rhs.shape[1])])
 
 
-def choose_solver(n_unknowns: int) -> str:
-    """The strategy ``auto`` picks for a system of this size."""
+def choose_solver(n_unknowns: int, coupled: bool = False) -> str:
+    """The strategy ``auto`` picks for a system of this size (``coupled``: the velocity
+    components are coupled by a grad-div term, which Schur-CG's one scalar block cannot take)."""
     if n_unknowns <= DIRECT_LIMIT:
         return "direct"
-    if n_unknowns <= SCHUR_LIMIT:
+    if n_unknowns <= SCHUR_LIMIT and not coupled:
         return "schur-cg"
     return "minres"
 
@@ -345,15 +346,19 @@ def make_solver(problem: StokesProblem, kind: str = "auto", force: bool = False)
     Raises
     ------
     ValueError
-        For an unknown ``kind``.
+        For an unknown ``kind``, or ``schur-cg`` with a grad-div term (its one scalar velocity
+        block cannot hold the coupling of the components).
     fem_flag.errors.ResourceError
         When the direct factorisation would not fit in memory (:class:`DirectSolver`).
     """
     if kind == "auto":
-        kind = choose_solver(problem.n_unknowns)
+        kind = choose_solver(problem.n_unknowns, coupled=problem.grad_div > 0)
         logger.info("solver auto: picked %s for %d unknowns", kind, problem.n_unknowns)
     if kind not in SOLVERS:
         raise ValueError(f"unknown solver {kind!r}; allowed: auto, {', '.join(SOLVERS)}")
+    if kind == "schur-cg" and problem.grad_div > 0:
+        raise ValueError(f"solver schur-cg cannot take grad_div = {problem.grad_div:g} (it couples the velocity "
+                         "components); use direct or minres")
     s = SOLVERS[kind](problem, force=force) if kind == "direct" else SOLVERS[kind](problem)
     logger.info("solver %s set up in %.2f s", kind, s.info["factor_seconds"])
     return s

@@ -9,7 +9,19 @@ The ∇u:∇v form makes the velocity components decouple: the velocity block is
 one scalar P2 matrix ``K + M_B/ε`` used for every component (so the Schur-CG
 solver of :mod:`fem_flag.fem.solvers` factors one scalar block), and its
 natural boundary condition is the paper's "zero-gradient" lateral condition
-∂u/∂n − p n = 0.  Velocity unknowns are stored component-blocked,
+∂u/∂n − p n = 0.
+
+Grad-div term (``grad_div = g > 0``, the scene's ``flow.grad_div``): g ∫ (∇·u)(∇·v) is added to
+the momentum equation.  It is consistent (the exact solution has ∇·u = 0; the natural condition
+gains g (∇·u) n, zero for it) and couples the components, so only the solvers that factor or
+iterate on the whole saddle matrix take it (direct, MINRES).  Taylor–Hood velocities are only
+weakly divergence-free (orthogonal to P1 pressures): inside an element ∇·u_h is of the size of
+the velocity's variation over the element, and a flow forced by point loads (the dumbbells'
+spread spring forces) has an O(1)-relative divergence at the element scale that carries
+particles out of the elements next to a rotating body (README, Results).  The term penalises
+‖∇·u_h‖² directly; large g over-constrains P2 on a general tetrahedral mesh (the discrete
+divergence-free subspace is poor: the Newtonian torque rises, "locking"), so g is a measured
+trade (README, *Open: small dumbbells leave the layer next to a rotating surface*).  Velocity unknowns are stored component-blocked,
 ``[u_x, u_y(, u_z)]``, each a scalar P2 vector in scikit-fem's numbering.
 
 Periodicity in x merges face dofs (``fem.periodic``); no-slip boundaries are
@@ -35,7 +47,7 @@ import scipy.sparse as sp
 from skfem import Basis, ElementTetP1, ElementTetP2, ElementTriP1, ElementTriP2, MeshTet, MeshTri, asm
 
 from .bcs import boundary_dofs, evaluate, natural_facets, representative_dofs
-from .forms import divergence, laplace, mass
+from .forms import divergence, grad_div, laplace, mass
 from .periodic import periodic_projection
 
 logger = logging.getLogger(__name__)
@@ -154,7 +166,7 @@ def assemble_blocks(
                             D=D, Pu=Pu, Pp=Pp, body_cells=body_cells)
 
 
-def saddle_matrix(A: sp.spmatrix, B: list) -> sp.csr_matrix:
+def saddle_matrix(A: sp.spmatrix, B: list, coupling: list | None = None) -> sp.csr_matrix:
     """Saddle matrix ``[[A, 0, −B_0ᵀ], [0, A, −B_1ᵀ], [−B_0, −B_1, 0]]`` (one A per component).
 
     Parameters
@@ -163,9 +175,15 @@ def saddle_matrix(A: sp.spmatrix, B: list) -> sp.csr_matrix:
         Scalar velocity block, the same for every component.
     B : list of sparse (m, n)
         Divergence blocks ∫ q ∂_i φ, one per velocity component.
+    coupling : list of lists of sparse (n, n), optional
+        ``coupling[i][j]`` added to the velocity block (i, j) (the grad-div term).
     """
     dim = len(B)
     blocks = [[A if i == j else None for j in range(dim)] + [-B[i].T] for i in range(dim)]
+    if coupling is not None:
+        for i in range(dim):
+            for j in range(dim):
+                blocks[i][j] = coupling[i][j] if blocks[i][j] is None else blocks[i][j] + coupling[i][j]
     blocks.append([-B[i] for i in range(dim)] + [None])
     return sp.bmat(blocks, format="csr")
 
@@ -208,6 +226,8 @@ class StokesProblem:
         ε of the body term (dimensionless, time 1/ω).
     dim : int
         Space dimension (number of velocity components).
+    grad_div : float
+        g of the grad-div term g ∫ (∇·u)(∇·v) (module doc; 0: none).
     """
 
     mesh: object
@@ -224,6 +244,7 @@ class StokesProblem:
     body_cells: np.ndarray
     timings: dict = field(default_factory=dict)
     dim: int = 3
+    grad_div: float = 0.0
     _cache: dict = field(default_factory=dict, repr=False)
 
     @property
@@ -264,9 +285,27 @@ class StokesProblem:
             out.append(B[self.pfree][:, self.free].tocsr())
         return out
 
+    def _grad_div_reduced(self) -> list:
+        """g Pᵀ G_ij P (reduced, all dofs; G_ij = ∫ ∂_j φ ∂_i ψ), cached; None without the term."""
+        if self.grad_div <= 0:
+            return None
+        if "grad_div" not in self._cache:
+            d = self.dim
+            self._cache["grad_div"] = [[(self.grad_div * (self.Pu.T @ asm(grad_div(i, j), self.ubasis) @ self.Pu)).tocsr()
+                                        for j in range(d)] for i in range(d)]
+        return self._cache["grad_div"]
+
+    def coupling_blocks(self) -> list | None:
+        """The grad-div blocks (i, j) on the free dofs, or None (``grad_div = 0``)."""
+        G = self._grad_div_reduced()
+        if G is None:
+            return None
+        return [[Gij[self.free][:, self.free].tocsr() for Gij in row] for row in G]
+
     def saddle_matrix(self) -> sp.csr_matrix:
-        """Full symmetric saddle-point matrix in the order [u_x, u_y, u_z, p] (:func:`saddle_matrix`)."""
-        return saddle_matrix(self.velocity_block(), self.divergence_blocks())
+        """Full symmetric saddle-point matrix in the order [u_x, u_y, u_z, p] (:func:`saddle_matrix`),
+        with the grad-div blocks if ``grad_div > 0``."""
+        return saddle_matrix(self.velocity_block(), self.divergence_blocks(), self.coupling_blocks())
 
     def pressure_mass_diagonal(self) -> np.ndarray:
         """Diagonal of the P1 pressure mass matrix on the pressure unknowns."""
@@ -304,11 +343,14 @@ class StokesProblem:
         fr = (self.Pu.T @ f.T).T[:, self.free]
         g = np.zeros(self.n_pressure)
         if wall_velocity is not None and self.fixed.size:
-            A, B = self._lifting_blocks()
+            A, B, C = self._lifting_blocks()
             w = self.wall_values(wall_velocity)
             for i in range(self.dim):
                 fr[i] -= A @ w[i]
                 g += B[i] @ w[i]
+                if C is not None:
+                    for j in range(self.dim):
+                        fr[i] -= C[i][j] @ w[j]
         return np.concatenate([fr.ravel(), g])
 
     def wall_values(self, wall_velocity) -> np.ndarray:
@@ -317,12 +359,14 @@ class StokesProblem:
         return evaluate(wall_velocity, self.ubasis.doflocs[:, rep], self.dim)
 
     def _lifting_blocks(self):
-        """Velocity-block columns and divergence columns of the wall dofs (cached)."""
+        """Velocity-block, divergence and grad-div (or None) columns of the wall dofs (cached)."""
         if "lifting" not in self._cache:
             fixed = self.fixed
             A = (self.Pu.T @ (self.K + self.M_body / self.penalty) @ self.Pu).tocsr()
             B = [(self.Pp.T @ Di @ self.Pu).tocsr()[self.pfree][:, fixed] for Di in self.D]
-            self._cache["lifting"] = (A[self.free][:, fixed].tocsr(), B)
+            G = self._grad_div_reduced()
+            C = None if G is None else [[Gij[self.free][:, fixed].tocsr() for Gij in row] for row in G]
+            self._cache["lifting"] = (A[self.free][:, fixed].tocsr(), B, C)
         return self._cache["lifting"]
 
     def expand(self, x: np.ndarray, wall_velocity: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
@@ -348,6 +392,7 @@ def assemble_stokes(
     penalty: float,
     period: float | None = None,
     no_slip_facets: np.ndarray | None = None,
+    grad_div: float = 0.0,
 ) -> StokesProblem:
     """Assemble the Taylor–Hood operator of a body-in-box mesh.
 
@@ -364,9 +409,13 @@ def assemble_stokes(
     no_slip_facets : int array, optional
         Facets where u = 0 (walls at rest).  All other outer boundaries are
         natural (zero-gradient).
+    grad_div : float
+        g ≥ 0 of the grad-div term (module doc).
     """
     if penalty <= 0:
         raise ValueError(f"penalty must be > 0, got {penalty}")
+    if not grad_div >= 0:
+        raise ValueError(f"grad_div must be ≥ 0, got {grad_div}")
     t0 = time.perf_counter()
     th = assemble_blocks(mesh, body_cells=body_cells, period=period)
     t1 = time.perf_counter()
@@ -397,6 +446,7 @@ def assemble_stokes(
         body_cells=th.body_cells,
         timings={"assemble": t1 - t0, "reduce": t2 - t1},
         dim=mesh.dim(),
+        grad_div=float(grad_div),
     )
     logger.info(
         "Taylor–Hood: %d cells, %d velocity unknowns, %d pressure unknowns (assembly %.2f s)",
