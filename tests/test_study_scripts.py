@@ -138,7 +138,8 @@ def check_fig7(r, tmp_path):
 
 
 def check_advection_order(r, tmp_path):
-    assert [q["iterations"] for q in r["points"]] == [1, 2] and "layer_density" in r
+    assert {(q["grad_div"], q["iterations"]) for q in r["points"]} >= {(0.0, 1), (0.0, 2), (3.0, 1), (3.0, 2)}
+    assert "layer_density" in r and "max_shell_divergence" in r
     assert (tmp_path / "out" / "advection_order.png").stat().st_size > 0
 
 
@@ -199,8 +200,6 @@ def test_every_study_script_is_covered():
 KNOWN_FAILURES = {
     "fig8ab": "the smallest body dumbbells' torque stays 0.014 below the Oldroyd-B body's with 2e4 and 8e4 "
               "dumbbells (README, Fig. 8a/b)",
-    "advection_order": "with the second-order step the mid-points still leave the layer s = 1.05-1.4 around the "
-                       "rotating spheroid (0.4-0.5 of uniform at t = 40): a second cause is open (README)",
     "fig4": "at De 0.2 the second-order step's small-Gd torque drifts down and ends 0.018 below the continuum "
             "(1.0297 +- 0.0021 against 1.0481; README, Fig. 4)",
     "fig7": "FENE shear-thinning at Gd 0.0055 not resolved: FENE minus Hookean N/N0 = -0.0008 +- 0.0009 at 4e4 "
