@@ -51,6 +51,7 @@ falls with g.
 
 # %%
 import csv
+import itertools
 import json
 import math
 from pathlib import Path
@@ -354,7 +355,7 @@ def check(t: dict, recommended: float = 3.0) -> dict:
         if x["s_hi"] <= 1.4:
             worst[x["grad_div"]] = max(worst.get(x["grad_div"], 0.0), abs(x["div_polymer"]))
     gs = sorted(worst)
-    assert len(gs) >= 2 and all(worst[a] > worst[b] for a, b in zip(gs[:-1], gs[1:])), worst
+    assert len(gs) >= 2 and all(worst[a] > worst[b] for a, b in itertools.pairwise(gs)), worst
     return {"layer_density": {"euler": [me, se], "second_order": [ms, ss]}, "max_shell_divergence": worst,
             "plain_corrector": {k: pick(0.0, 2).get(k) for k in ("N_over_N0", "N_over_N0_se", "drift", "drift_se")}}
 

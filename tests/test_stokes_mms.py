@@ -230,7 +230,7 @@ def test_plane_couette_with_moving_wall_and_grad_div():
     def wall(x):
         return np.vstack([x[1], 0 * x[1], 0 * x[1]])
 
-    u, p = prob.expand(make_solver(prob, "direct").solve(prob.rhs(wall_velocity=wall)), wall_velocity=wall)
+    u, _ = prob.expand(make_solver(prob, "direct").solve(prob.rhs(wall_velocity=wall)), wall_velocity=wall)
     x = prob.ubasis.doflocs
     assert np.abs(u[0] - x[1]).max() < 1e-10 and np.abs(u[1:]).max() < 1e-10
 
