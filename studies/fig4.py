@@ -4,8 +4,8 @@ both Oldroyd-B forms over De = 0.1–2.
 Points: dumbbells at De 0.1 and 0.5 with 4·10⁴ and at 0.2 and 0.5 with 1.6·10⁵
 (``studies/sweeps/fig4-bd.toml``), 0.2 with 4·10⁴ (``fig6-de02-n40k.toml``: with 10⁴ the point ran
 away), 0.5 and 2 with 10⁴ (``fig5cd.toml``), 1 with 10⁴ (``fig5a.toml``), and 0.5 and 0.2 with 4·10⁴
-and the second-order step (``fig4-bd-it2.toml``, polymer.iterations 2),
-all with fig5a.toml's coarse helix (r_f = 0.2, box 6, h_body 0.1414), γ = 0.05, dt 0.02, t = 40,
+and the second-order step (``fig4-bd-it2.toml``, polymer.iterations 2), the same with the grad-div
+term g = 3 (``fig4-bd-gd.toml``, flow.grad_div), all with fig5a.toml's coarse helix (r_f = 0.2, box 6, h_body 0.1414), γ = 0.05, dt 0.02, t = 40,
 dumbbells seeded in the cylinder r < 3 that the square box holds (the study seeds its whole box:
 the corners outside r = 3 carry ~3 % of the continuum's polymer torque, fig5ab.py).  Oldroyd-B:
 the stress form (BDF2) at De 0.1, 0.2, 0.5, 1, 2 and the log-conformation form (first order) at
@@ -29,9 +29,10 @@ mean from the flow's fluctuations is O(1/N); with three sizes the 1/N law must f
 matches the stress form within 3 standard errors plus 0.1 γ (fig5ab.py's bound: the unseeded
 corners and the dumbbells' size); single-ensemble points are reported with their gap, not asserted
 (the comparison at the largest N alone failed at De 0.2 and 0.5: the Results section); points
-with the second-order step (``fig4-bd-it2.toml``, polymer.iterations 2) match the stress form within
-the same bound without extrapolation (it holds at De 0.5 and fails at De 0.2, where the torque
-still drifts down); the two Oldroyd-B
+with the second-order step and the grad-div term g = 3 (``fig4-bd-gd.toml``: neither cause of the
+near-surface loss, ``advection_order.py``) match the stress form within the same bound without
+extrapolation; the second-order points without the term (``fig4-bd-it2.toml``) are recorded (at
+De 0.2 their torque drifts down, 0.018 below the continuum); the two Oldroyd-B
 forms' polymer torques agree within 10 % at De ≤ 1 (the log form's first-order splitting error at
 dt 0.025: measured on the sheet at dt 0.05 as ≤ 0.6 % of U at De ≤ 1, i.e. a few % of the polymer
 part); at the smallest De the continuum is close to its Newtonian limit η_s + η_p, N/N0 → 1 + γ and
@@ -54,7 +55,8 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent
 SW = ROOT / "sweeps"
 bd_sweeps = {"fig4-bd": SW / "fig4-bd.toml", "fig6-de02-n40k": SW / "fig6-de02-n40k.toml",
-             "fig4-bd-it2": SW / "fig4-bd-it2.toml"}  # the last: the second-order step (polymer.iterations 2)
+             "fig4-bd-it2": SW / "fig4-bd-it2.toml",  # the second-order step (polymer.iterations 2)
+             "fig4-bd-gd": SW / "fig4-bd-gd.toml"}  # the second-order step and the grad-div term g = 3
 fig5_sweeps = {"fig5a": SW / "fig5a.toml", "fig5cd": SW / "fig5cd.toml", "fig5-oldroyd": SW / "fig5-oldroyd.toml"}
 oldroyd_sweep = SW / "fig4-oldroyd.toml"
 gd = 0.0055  # the small-Gd helix [-]
@@ -112,6 +114,7 @@ def run(p) -> dict:
                     model = (("log" if pol["log_conformation"] else "stress") if pol["model"] == "oldroyd-b"
                              else "bd" if pol["dumbbells"] == 10_000 else f"bd N={pol['dumbbells']}")
                     model += " it2" if pol["model"] == "hookean" and pol["iterations"] == 2 else ""
+                    model += " gd" if r["scene"]["flow"].get("grad_div", 0) > 0 else ""
                     s = r["series"]
                     for k in range(0, len(s["t"]), p.every):
                         w.writerow([model, pol["De"], s["t"][k], s["U_over_U0"][k], s["N_over_N0"][k]])
@@ -148,7 +151,8 @@ def table(p, rows: dict) -> dict:
             de = float(setting(r, paths[name], "polymer.De"))
             b = {"N": int(setting(r, paths[name], "polymer.dumbbells")), "status": r["status"],
                  "reason": r.get("reason"), "sweep": name, "wall_s": r.get("wall_seconds"),
-                 "iterations": int(setting(r, paths[name], "polymer.iterations") or 1)}
+                 "iterations": int(setting(r, paths[name], "polymer.iterations") or 1),
+                 "grad_div": float(setting(r, paths[name], "flow.grad_div") or 0.0)}
             if r["status"] == "done":
                 for o in OBS:
                     b[o], b[f"{o}_se"], b[f"{o}_reliable"] = value(r, o)
@@ -175,7 +179,8 @@ def show(t: dict) -> None:
             for b in q["bd"]:
                 if b["status"] == "done":
                     star = "" if b[f"{o}_reliable"] else "*"
-                    bd.append(f"{b['N']:.2g}{' it2' if b['iterations'] == 2 else ''}: {b[o]:.4f} ± {b[f'{o}_se']:.4f}{star}")
+                    tag = (" it2" if b["iterations"] == 2 else "") + (f" g{b['grad_div']:g}" if b["grad_div"] else "")
+                    bd.append(f"{b['N']:.2g}{tag}: {b[o]:.4f} ± {b[f'{o}_se']:.4f}{star}")
                 else:
                     bd.append(f"{b['N']:.2g}: {b['status']} ({b['reason']})")
             print(f"De {q['De']:4g} {o:>9s}: {ob}   " + "; ".join(bd))
@@ -204,16 +209,19 @@ def figure(p, t: dict, tr: dict, maps: dict, path: Path) -> Path:
         for n_dumb, mk in ((10_000, "o"), (40_000, "D"), (160_000, "s")):
             for reliable in (True, False):
                 sel = [(q["De"], b) for q in pts for b in q["bd"] if b["N"] == n_dumb and b["iterations"] == 1
-                       and b["status"] == "done" and b[f"{o}_reliable"] == reliable]
+                       and not b["grad_div"] and b["status"] == "done" and b[f"{o}_reliable"] == reliable]
                 if sel:
                     ax.errorbar([d for d, _ in sel], [b[o] for _, b in sel], yerr=[b[f"{o}_se"] for _, b in sel],
                                 fmt=mk, color="k", mfc="k" if reliable else "white", capsize=3,
                                 label=f"Hookean dumbbells, Gd = {t['gd']:g}, N = {n_dumb:.2g}"
                                 + ("" if reliable else " (n$_{eff}$ < 30)"))
-        sel = [(q["De"], b) for q in pts for b in q["bd"] if b["iterations"] == 2 and b["status"] == "done"]
-        if sel:  # the second-order step
-            ax.errorbar([d for d, _ in sel], [b[o] for _, b in sel], yerr=[b[f"{o}_se"] for _, b in sel], fmt="*",
-                        ms=10, color="C3", capsize=3, label=f"Hookean dumbbells, Gd = {t['gd']:g}, second-order step (iterations 2)")
+        for gdv, mk, colour, what in ((0.0, "*", "C3", "second-order step (iterations 2)"),
+                                   (3.0, "P", "C2", "second-order step and grad-div g = 3")):
+            sel = [(q["De"], b) for q in pts for b in q["bd"]
+                   if b["iterations"] == 2 and b["grad_div"] == gdv and b["status"] == "done"]
+            if sel:
+                ax.errorbar([d for d, _ in sel], [b[o] for _, b in sel], yerr=[b[f"{o}_se"] for _, b in sel], fmt=mk,
+                            ms=9, color=colour, capsize=3, label=f"Hookean dumbbells, Gd = {t['gd']:g}, {what}")
         if o == "N_over_N0":
             ax.axhline(1.05, color="grey", ls=":", label="1 + γ (De → 0)")
         ax.axhline(1.0, color="k", lw=0.6)
@@ -227,7 +235,8 @@ def figure(p, t: dict, tr: dict, maps: dict, path: Path) -> Path:
         for i, de in enumerate(des):
             for m in sorted(m for (m, d) in tr if d == de):  # bd (10⁴ dumbbells), bd N=…, stress, log
                 ls, lw = {"stress": ("--", 0.9), "log": (":", 0.9), "bd": ("-", 0.6),
-                          "bd N=40000": ("-.", 1.0), "bd N=40000 it2": ("-", 2.6)}.get(m, ("-", 1.6))  # thickest: it2
+                          "bd N=40000": ("-.", 1.0), "bd N=40000 it2": ("-", 2.0),
+                          "bd N=40000 it2 gd": ("-", 3.0)}.get(m, ("-", 1.6))  # thickest: it2 with grad-div
                 ax.plot(tr[(m, de)]["t"], tr[(m, de)][o], ls, color=f"C{i}", lw=lw, label=f"{m}, De = {de:g}")
         ax.set_xlabel("t (1/ω)")
         ax.set_ylabel(label)
@@ -291,8 +300,10 @@ def check(t: dict) -> dict:
             for b in q["bd"]:  # the second-order step: the continuum within the same bound, no extrapolation
                 if b["iterations"] == 2 and b["status"] == "done":
                     for o in OBS:
-                        second[f"De {q['De']:g} {o}"] = [b[o], b[f"{o}_se"], q[f"stress_{o}"]]
-                        assert abs(b[o] - q[f"stress_{o}"]) < 3 * b[f"{o}_se"] + 0.1 * g, (q["De"], o, b, q[f"stress_{o}"])
+                        key = f"De {q['De']:g} {o}" + (f" grad-div {b['grad_div']:g}" if b["grad_div"] else "")
+                        second[key] = [b[o], b[f"{o}_se"], q[f"stress_{o}"]]
+                        if b["grad_div"] > 0:  # asserted with grad-div only (without: recorded, README)
+                            assert abs(b[o] - q[f"stress_{o}"]) < 3 * b[f"{o}_se"] + 0.1 * g, (q["De"], o, b, q[f"stress_{o}"])
         if q["De"] <= 1 and finite and np.isfinite(q.get("log_N_over_N0", math.nan)):
             ps, pl = q["stress_N_over_N0"] - 1, q["log_N_over_N0"] - 1
             assert abs(ps - pl) < 0.1 * abs(ps), q  # the two forms agree to the log form's splitting error

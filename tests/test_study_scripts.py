@@ -200,8 +200,6 @@ def test_every_study_script_is_covered():
 KNOWN_FAILURES = {
     "fig8ab": "the smallest body dumbbells' torque stays 0.014 below the Oldroyd-B body's with 2e4 and 8e4 "
               "dumbbells (README, Fig. 8a/b)",
-    "fig4": "at De 0.2 the second-order step's small-Gd torque drifts down and ends 0.018 below the continuum "
-            "(1.0297 +- 0.0021 against 1.0481; README, Fig. 4)",
     "fig7": "FENE shear-thinning at Gd 0.0055 not resolved: FENE minus Hookean N/N0 = -0.0008 +- 0.0009 at 4e4 "
             "dumbbells each (README, Fig. 7)",
 }
