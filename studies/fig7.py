@@ -14,11 +14,20 @@ dumbbells, ``fig7-hookean-n40k.toml``, so both spring laws are compared at one e
 Committed: ``studies/results/fig7/`` (``fig7.csv`` the FENE sweep's table, ``transients.csv``
 every 10th step of each run, ``maps.h5``); ``main(full=False)`` draws and checks them.
 
+The Euler points at Gd 0.0055 lose the layer next to the filament (README, the near-surface loss),
+and with it most of the difference between the spring laws; the pair is rerun with the corrector
+and the grad-div term g = 3 (``fig7-gd.toml``, ``fig7-hookean-gd.toml``, 4·10⁴ each), drawn thick.
+
 Checks (physics): at Gd = 0.0055 the dumbbells are small against the flow's length, the local
 Weissenberg number near the filament is λ γ̇ ≈ De R/r_f ≈ 4 (≫ 1/2), and the FENE spring caps the
-extension (tr⟨QQ⟩ < b), so FENE shear-thins: its polymer torque N/N0 − 1 is below the Hookean one
-by more than 3σ.  At Gd = 0.55 the dumbbells span the gradients and are barely stretched, so the
-two spring laws agree within 3σ (a weak check: it holds as long as the error bars are wide).
+extension (tr⟨QQ⟩ < b), so with the consistent step FENE's polymer torque N/N0 − 1 is below the
+Hookean one by more than 3σ, and their ratio is at most FENE's exact zero-shear viscosity over the
+Hookean one at the same H and λ_H, b/(b+5) (``fem_flag.analytic.rheology.fene_zero_shear``), within
+3σ: FENE only thins from there (the thinning beyond b/(b+5) is reported).  At Gd = 0.55 the dumbbells
+span the gradients and are barely stretched, so the two spring laws agree within 3σ (a weak check:
+it holds as long as the error bars are wide).  The checks were changed after the runs: the small-Gd
+comparison used the Euler pair (−0.0008 ± 0.0009, not resolved; now recorded) and the b/(b+5) bound
+is new.
 """
 
 # %% [markdown]
@@ -37,7 +46,10 @@ ROOT = Path(__file__).resolve().parent
 sweeps = {"fene": ROOT / "sweeps" / "fig7.toml", "fene_n40k": ROOT / "sweeps" / "fig7-n40k.toml",
           "hookean": ROOT / "sweeps" / "fig5a.toml",
           "hookean_n40k": ROOT / "sweeps" / "fig7-hookean-n40k.toml",  # Gd 0.0055 at the FENE point's ensemble size
-          "oldroyd": ROOT / "sweeps" / "fig5-oldroyd.toml"}
+          "oldroyd": ROOT / "sweeps" / "fig5-oldroyd.toml",
+          # Gd 0.0055 with the corrector and the grad-div term g = 3 (the near-surface loss fixed), 4e4 each
+          "fene_gd": ROOT / "sweeps" / "fig7-gd.toml", "hookean_gd": ROOT / "sweeps" / "fig7-hookean-gd.toml"}
+b_fene = 40.0  # the FENE extensibility of fig7.toml [-]
 gds = [0.0055, 0.055, 0.55]  # the transients' Gradient numbers [-]
 map_gds = [0.0055, 0.55]  # the maps' (Gd² = 3e-5 and 0.3) [-]
 every = 10  # transients.csv keeps every 10th step [-]
@@ -48,7 +60,7 @@ out = ROOT / "results" / "fig7"
 report_only = False  # True: tables from the points on disk, run nothing
 full = True  # False: the committed tables, figure and checks only
 
-PARAMETERS = ("sweeps", "gds", "map_gds", "every", "runs", "tables", "fig5_tables", "out", "report_only", "full")
+PARAMETERS = ("sweeps", "b_fene", "gds", "map_gds", "every", "runs", "tables", "fig5_tables", "out", "report_only", "full")
 SMALL = {"full": False}
 
 
@@ -74,8 +86,8 @@ def run(p) -> dict:
     from fem_flag.studies.figsweeps import point_dirs, sweep_rows
 
     common = {"runs": p.runs, "full": p.full, "report_only": p.report_only}
-    rows = sweep_rows({k: p.sweeps[k] for k in ("fene", "fene_n40k", "hookean_n40k")}, tables=p.tables, out=p.out,
-                      **common)
+    rows = sweep_rows({k: p.sweeps[k] for k in ("fene", "fene_n40k", "hookean_n40k", "fene_gd", "hookean_gd")},
+                      tables=p.tables, out=p.out, **common)
     rows |= sweep_rows({k: p.sweeps[k] for k in ("hookean", "oldroyd")}, tables=p.fig5_tables, out=p.out,
                        copy=False, **common)
     if p.full:
@@ -83,8 +95,9 @@ def run(p) -> dict:
             w = csv.writer(fh)
             w.writerow(["model", "Gd", "t", "U_over_U0", "N_over_N0"])
             done = set()
-            for name in ("hookean_n40k", "fene_n40k", "hookean", "fene"):  # one run per (model, Gd): 4e4 first
-                model = name.split("_")[0]
+            for name in ("hookean_gd", "fene_gd", "hookean_n40k", "fene_n40k", "hookean", "fene"):
+                # one run per (model, Gd): 4e4 first; the consistent step as models of their own
+                model = name.split("_")[0] + (" gd" if name.endswith("_gd") else "")
                 for values, d in point_dirs(Path(p.runs) / Path(p.sweeps[name]).stem):
                     gd = values["polymer.Gd"]
                     if (not (d / "results.json").exists() or not any(math.isclose(gd, g) for g in p.gds)
@@ -136,8 +149,20 @@ def table(p, rows: dict) -> dict:
             pt[f"{model}_wall_s"] = None if r is None else r.get("wall_seconds")
             pt[f"{model}_reason"] = None if r is None else r.get("reason")
         pts.append(pt)
+    cons = {}
+    for model in ("hookean", "fene"):  # the consistent step at the smallest Gd
+        r = next(iter(rows.get(f"{model}_gd", [])), None)
+        if r is not None:
+            cons[f"{model}_status"] = r["status"]
+            for o in OBS:
+                v = value(r, o) if r["status"] == "done" else (math.nan, math.nan, False)
+                cons[f"{model}_{o}"], cons[f"{model}_{o}_se"], cons[f"{model}_{o}_reliable"] = v
+            cons["Gd"], cons[f"{model}_wall_s"] = float(r["polymer.Gd"]), r.get("wall_seconds")
     ob = rows["oldroyd"][0]
-    return {"points": pts, "oldroyd": {o: value(ob, o)[0] for o in OBS}}
+    from fem_flag.analytic.rheology import fene_zero_shear
+
+    return {"points": pts, "consistent": cons, "oldroyd": {o: value(ob, o)[0] for o in OBS},
+            "fene_eta0": fene_zero_shear(p.b_fene)["eta0"]}
 
 
 def show(t: dict) -> None:
@@ -151,6 +176,12 @@ def show(t: dict) -> None:
                 star = "" if q[f"{m}_{o}_reliable"] else "*"
                 cells.append(f"{q[f'{m}_{o}']:.4f} ± {q[f'{m}_{o}_se']:.4f}{star}")
         print(f"{q['Gd']:7g} " + " ".join(f"{c:>18s}" for c in cells))
+    c = t["consistent"]
+    if c.get("fene_status") == "done" and c.get("hookean_status") == "done":
+        cells = [f"{c[f'{m}_{o}']:.4f} ± {c[f'{m}_{o}_se']:.4f}{'' if c[f'{m}_{o}_reliable'] else '*'}"
+                 for o in ("N_over_N0", "U_over_U0") for m in ("hookean", "fene")]
+        print(f"{c['Gd']:7g} " + " ".join(f"{x:>18s}" for x in cells) + "  (corrector + grad-div g = 3, 4e4 each)")
+    print(f"FENE's exact zero-shear viscosity over the Hookean one at the same H, λ_H: b/(b+5) = {t['fene_eta0']:.4f}")
     print("(* fewer than 30 independent samples: the error bar is an underestimate)")
 
 
@@ -170,11 +201,12 @@ def figure(p, t: dict, tr: dict, maps: dict, path: Path) -> Path:
     top = sub[0].subplots(1, 2)
     for ax, o, label in zip(top, OBS, ("U/U$_0$", "N/N$_0$")):
         for i, gd in enumerate(p.gds):
-            for model, ls in (("hookean", "-"), ("fene", "--")):
+            for model, ls, lw in (("hookean", "-", 1), ("fene", "--", 1), ("hookean gd", "-", 2.4), ("fene gd", "--", 2.4)):
                 s = tr.get((model, gd))
                 if s is not None:
-                    ax.plot(s["t"], s[o], ls, color=f"C{i}", lw=1,
-                            label=f"{'Hookean' if model == 'hookean' else 'FENE b = 40'}, Gd = {gd:g}")
+                    name = ("Hookean" if model.startswith("hookean") else "FENE b = 40") + \
+                        (", corrector + grad-div" if model.endswith("gd") else "")
+                    ax.plot(s["t"], s[o], ls, color=f"C{i}", lw=lw, label=f"{name}, Gd = {gd:g}")
         ax.axhline(t["oldroyd"][o], color="k", ls=":", label="Oldroyd-B (Gd → 0)")
         ax.set_xlabel("t (1/ω)")
         ax.set_ylabel(label)
@@ -218,17 +250,26 @@ def figure(p, t: dict, tr: dict, maps: dict, path: Path) -> Path:
 def check(t: dict) -> dict:
     pts = t["points"]
     assert all(q[f"{m}_status"] == "done" for q in pts for m in ("hookean", "fene")), pts
-    small, large = pts[0], pts[-1]
+    small, large, cons = pts[0], pts[-1], t["consistent"]
+    assert cons.get("fene_status") == "done" and cons.get("hookean_status") == "done", cons
 
     def diff(q):
         d = q["fene_N_over_N0"] - q["hookean_N_over_N0"]
         return d, math.hypot(q["fene_N_over_N0_se"], q["hookean_N_over_N0_se"])
 
-    d, s = diff(small)
-    assert d < -3 * s, (small, d, s)  # FENE shear-thins at small Gd
+    d, s = diff(cons)  # the small-Gd pair with the consistent step (the Euler pair is recorded)
+    assert d < -3 * s, (cons, d, s)  # FENE's polymer torque below Hookean's at small Gd
+    # FENE's viscosity is at most its zero-shear value b/(b+5) of Hookean's (same H, λ_H) and only
+    # thins from there: the polymer torques' ratio is below b/(b+5) within 3σ
+    pf, ph = cons["fene_N_over_N0"] - 1, cons["hookean_N_over_N0"] - 1
+    ratio = pf / ph
+    ratio_se = abs(ratio) * math.hypot(cons["fene_N_over_N0_se"] / pf, cons["hookean_N_over_N0_se"] / ph)
+    assert ratio < t["fene_eta0"] + 3 * ratio_se, (ratio, ratio_se, t["fene_eta0"])
     D, S = diff(large)
     assert abs(D) < 3 * S, (large, D, S)  # no difference at large Gd
-    return {"fene_minus_hookean": {"small_Gd": [d, s], "large_Gd": [D, S]}}
+    return {"fene_minus_hookean": {"small_Gd_consistent": [d, s], "small_Gd_euler": list(diff(small)),
+                                   "large_Gd": [D, S]},
+            "polymer_torque_ratio_small_Gd": [ratio, ratio_se], "thinning_beyond_zero_shear": ratio / t["fene_eta0"] - 1}
 
 
 def main(**overrides) -> dict:

@@ -33,7 +33,8 @@ def small_run(name: str, tmp_path, **extra) -> dict:
     if "out_root" in mod.PARAMETERS:  # the folder of the results a full run commits
         settings["out_root"] = tmp_path / "out"
     if name in ("bd_vs_oldroyd", "sheet_oldroyd", "pictures", "u_convergence", "fig3", "fig4", "fig5ab", "fig5cd",
-                "fig6", "fig7", "fig8ab", "fig8c", "filament_radius", "advection_order"):  # out: a directory
+                "fig6", "fig7", "fig8ab", "fig8c", "filament_radius", "advection_order",
+                "grad_div"):  # out: a directory
         settings["out"] = tmp_path / "out"
     return mod.main(**settings)
 
@@ -143,6 +144,11 @@ def check_advection_order(r, tmp_path):
     assert (tmp_path / "out" / "advection_order.png").stat().st_size > 0
 
 
+def check_grad_div(r, tmp_path):
+    assert {"spheroid", "helix"} <= set(r) and r["change_coarse_fine"]
+    assert (tmp_path / "out" / "grad_div.png").stat().st_size > 0
+
+
 def check_filament_radius(r, tmp_path):
     assert {q["Gd"] for q in r["points"]} == {0.055, 0.55} and r["trend"]
     assert (tmp_path / "out" / "filament_radius.png").stat().st_size > 0
@@ -150,6 +156,7 @@ def check_filament_radius(r, tmp_path):
 
 def check_fig8ab(r, tmp_path):
     assert len(r["rotation"]["points"]) >= 6 and len(r["translation"]["points"]) >= 6
+    assert r["consistent"] and "rotation_smallest_Gd_consistent" in r
     assert (tmp_path / "out" / "fig8ab.png").stat().st_size > 0
 
 
@@ -200,8 +207,6 @@ def test_every_study_script_is_covered():
 KNOWN_FAILURES = {
     "fig8ab": "the smallest body dumbbells' torque stays 0.014 below the Oldroyd-B body's with 2e4 and 8e4 "
               "dumbbells (README, Fig. 8a/b)",
-    "fig7": "FENE shear-thinning at Gd 0.0055 not resolved: FENE minus Hookean N/N0 = -0.0008 +- 0.0009 at 4e4 "
-            "dumbbells each (README, Fig. 7)",
 }
 
 
