@@ -23,10 +23,18 @@ smallest Gd; log-log interpolation, 95 % interval from the points' errors) is co
 flagellum in ``fig5cd.py`` and compared with the flagellum's at De = 0.5 (``fig5cd.json``, Gd over
 1/k).
 
-Checks (physics): the smallest dumbbells, extrapolated in 1/N to infinitely many over the ensemble
-sizes run (2·10⁴ and 8·10⁴, ``fig8-rotation-n80k.toml``; the 2·10⁴ run alone was 0.016 below the
-continuum, and 8·10⁴ did not close the gap: README, the near-surface loss), reproduce the Oldroyd-B
-torque within 3 standard errors plus 0.1 γ (as in fig5ab.py: the dumbbells' finite size, and the unseeded box outside r = 3); the
+The Euler step with the plain Taylor–Hood velocity empties the layer next to the rotating body
+(README, the near-surface loss; ``advection_order.py``): the five smallest Gd (to Gd_a 0.6) are
+rerun with the corrector (``polymer.iterations`` 2) and the grad-div term g = 3 (``flow.grad_div``),
+``fig8-rotation-gd.toml``, drawn as red diamonds, and so is the flagellum at De 0.5
+(``fig5cd-gd.toml``, Gd 0.0055–0.55, 4·10⁴ dumbbells).  The critical Gd is given for both steps:
+of the Euler points (body here, flagellum in ``fig5cd.py``) and of the consistent ones (both here),
+each pair like with like.
+
+Checks (physics): the smallest dumbbells with the corrector and the grad-div term reproduce the
+Oldroyd-B torque within 3 standard errors plus 0.1 γ (as in fig5ab.py: the dumbbells' finite size,
+and the unseeded box outside r = 3; the Euler points extrapolated in 1/N over 2·10⁴ and 8·10⁴,
+``fig8-rotation-n80k.toml``, stay 0.014 below it and are recorded, not asserted); the
 polymer torque and drag fall at large Gd (the largest Gd's N/N0 − 1 and D/D0 − 1 below half the
 smallest's); both stay above the solvent's (N/N0, D/D0 > 1 − 3σ: dumbbells only add stress).
 """
@@ -47,7 +55,11 @@ sweeps = {"rotation": ROOT / "sweeps" / "fig8-rotation.toml",
           "rotation_n80k": ROOT / "sweeps" / "fig8-rotation-n80k.toml",  # the smallest Gd's N → ∞ trend
           "translation": ROOT / "sweeps" / "fig8-translation.toml",
           "translation_n80k": ROOT / "sweeps" / "fig8-translation-n80k.toml",  # the reruns of two runaways
-          "oldroyd": ROOT / "sweeps" / "fig8-oldroyd.toml"}
+          "oldroyd": ROOT / "sweeps" / "fig8-oldroyd.toml",
+          # the five smallest Gd with the corrector and the grad-div term (the near-surface loss fixed)
+          "consistent": ROOT / "sweeps" / "fig8-rotation-gd.toml",
+          # the flagellum at De 0.5 with the same step (its critical Gd, like for like)
+          "flagellum_consistent": ROOT / "sweeps" / "fig5cd-gd.toml"}
 minor = 0.35  # the minor semi-axis a over the major b: the study's Gd_a = Gd / minor [-]
 ecoli_gd_a = 0.27  # the E. coli body's Gd_a (the study's) [-]
 flagellum = ROOT / "results" / "fig5" / "fig5cd.json"  # the flagellum's critical Gd (De 0.5)
@@ -138,6 +150,21 @@ def table(p, rows: dict) -> dict:
             pts.append(pt)
         law = c5.law([dict(q, Gd=q["Gd_a"]) for q in pts], fit_from=math.inf)  # plateau and critical Gd_a only
         t[motion] = {"points": pts, "critical": {k: law[k] for k in ("plateau", "plateau_se", "Gd_c", "Gd_c_95") if k in law}}
+    for name, scale in (("consistent", p.minor), ("flagellum_consistent", 1.0)):
+        t[name] = []
+        for r in sorted(rows.get(name, []), key=lambda r: float(r["polymer.Gd"])):
+            q = {"Gd": float(r["polymer.Gd"]), "Gd_a": float(r["polymer.Gd"]) / scale, "status": r["status"],
+                 "reason": r.get("reason"), "wall_s": r.get("wall_seconds")}
+            if r["status"] == "done":
+                q["ratio"], q["ratio_se"], q["ratio_reliable"] = value(r, "N_over_N0")
+                g = setting(r, p.sweeps[name], "polymer.gamma")
+                q |= {"y": (q["ratio"] - 1) / g, "y_se": q["ratio_se"] / g, "y_reliable": q["ratio_reliable"]}
+            t[name].append(q)
+    # plateau and critical Gd with the consistent step (Gd_a for the body, Gd over 1/k for the flagellum)
+    t["consistent_critical"] = {}
+    for name in ("consistent", "flagellum_consistent"):
+        law = c5.law([dict(q, Gd=q["Gd_a"]) for q in t[name]], fit_from=math.inf)
+        t["consistent_critical"][name] = {k: law[k] for k in ("plateau", "plateau_se", "Gd_c", "Gd_c_95") if k in law}
     ob = rows["oldroyd"][0]
     t["oldroyd"] = {"N_over_N0": value(ob, "N_over_N0")[0], "De": setting(ob, p.sweeps["oldroyd"], "polymer.De")}
     fl = json.loads(Path(p.flagellum).read_text())["laws"] if Path(p.flagellum).exists() else {}
@@ -159,6 +186,21 @@ def show(t: dict) -> None:
         if "Gd_c" in c:
             print(f"  plateau (polymer {name} − 1)/γ = {c['plateau']:.3f} ± {c['plateau_se']:.3f}; critical Gd_a "
                   f"{c['Gd_c']:.3g} (95 %: {c['Gd_c_95'][0]:.3g}–{c['Gd_c_95'][1]:.3g})")
+    print("\nrotation, corrector + grad-div g = 3 (fig8-rotation-gd.toml):")
+    for q in t["consistent"]:
+        if q["status"] != "done":
+            print(f"{'':10s}{q['Gd']:8.4g} {q['Gd_a']:7.3g} {q['status']}: {q['reason']}")
+            continue
+        star = "" if q["ratio_reliable"] else "*"
+        print(f"{'':10s}{q['Gd']:8.4g} {q['Gd_a']:7.3g} {q['ratio']:.4f} ± {q['ratio_se']:.4f}{star:1s}  {q['wall_s']:.0f}")
+    print("flagellum, De 0.5, corrector + grad-div g = 3 (fig5cd-gd.toml, Gd over 1/k):")
+    for q in t["flagellum_consistent"]:
+        if q["status"] == "done":
+            print(f"{'':10s}{q['Gd']:8.4g} {q['ratio']:.4f} ± {q['ratio_se']:.4f}{'' if q['ratio_reliable'] else '*'}")
+    for name, c in t["consistent_critical"].items():
+        if "Gd_c" in c:
+            print(f"  {name}: plateau {c['plateau']:.3f} ± {c['plateau_se']:.3f}; critical Gd {c['Gd_c']:.3g} "
+                  f"(95 %: {c['Gd_c_95'][0]:.3g}–{c['Gd_c_95'][1]:.3g})")
     print(f"\nflagellum's critical Gd (1/k units, fig5cd.json): {t['flagellum_Gd_c']}")
     print("(* fewer than 30 independent samples: the error bar is an underestimate)")
 
@@ -200,9 +242,17 @@ def figure(p, t: dict, tr: dict, path: Path) -> Path:
                         label=f"E. coli body, Gd$_a$ = {p.ecoli_gd_a:g}")
         if motion == "rotation":
             ax.axhline(t["oldroyd"]["N_over_N0"], color="C1", ls="--", label="Oldroyd-B (Gd → 0)")
+            cs = [q for q in t["consistent"] if q["status"] == "done"]
+            if cs:
+                ax.errorbar([q["Gd_a"] for q in cs], [q["ratio"] for q in cs], yerr=[q["ratio_se"] for q in cs],
+                            fmt="D", color="C3", mfc="white", capsize=3, ms=5,
+                            label="corrector + grad-div g = 3 (hollow: n$_{eff}$ < 30)")
+                cc = t["consistent_critical"].get("consistent", {})
+                if "Gd_c" in cc:
+                    ax.axvline(cc["Gd_c"], color="C3", ls=":", label=f"critical Gd$_a$ ≈ {cc['Gd_c']:.2g} (consistent step)")
         c = t[motion]["critical"]
         if "Gd_c" in c:
-            ax.axvline(c["Gd_c"], color="grey", ls=":", label=f"critical Gd$_a$ ≈ {c['Gd_c']:.2g} (90 % of plateau)")
+            ax.axvline(c["Gd_c"], color="grey", ls=":", label=f"critical Gd$_a$ ≈ {c['Gd_c']:.2g} (Euler points, 90 % of plateau)")
         ax.axhline(1.0, color="k", lw=0.8, label="Newtonian solvent")
         if pts:
             ax.set_xscale("log")
@@ -230,13 +280,18 @@ def check(t: dict) -> dict:
         small, large = pts[0], pts[-1]
         assert large["ratio"] - 1 < 0.5 * (small["ratio"] - 1), (motion, small, large)  # falls at large Gd
         assert all(q["ratio"] > 1 - 3 * q["ratio_se"] for q in pts), motion  # dumbbells only add stress
-    # the smallest dumbbells at N → ∞ (1/N extrapolation over the ensemble sizes run) are the continuum
+    # the smallest dumbbells with the consistent step (corrector and grad-div: neither cause of the
+    # near-surface loss) are the continuum
+    ob = t["oldroyd"]["N_over_N0"]
+    small = next(q for q in t["consistent"] if q["status"] == "done")
+    assert abs(small["ratio"] - ob) < 3 * small["ratio_se"] + 0.1 * g, (small, ob)
+    # recorded: the Euler points at N → ∞ (1/N extrapolation over 2·10⁴ and 8·10⁴) stay below it (README)
     from fem_flag.studies.figsweeps import extrapolate_in_inverse_n
 
-    small = t["rotation"]["points"][0]
-    e = extrapolate_in_inverse_n(small["ensembles"]) or {"value": small["ratio"], "se": small["ratio_se"], "N": [small["N"]]}
-    assert abs(e["value"] - t["oldroyd"]["N_over_N0"]) < 3 * e["se"] + 0.1 * g, (small, e, t["oldroyd"])
-    return {"rotation_smallest_Gd_infinite_N": e}
+    euler = t["rotation"]["points"][0]
+    e = extrapolate_in_inverse_n(euler["ensembles"]) or {"value": euler["ratio"], "se": euler["ratio_se"], "N": [euler["N"]]}
+    return {"rotation_smallest_Gd_consistent": small, "rotation_smallest_Gd_euler_infinite_N": e,
+            "critical_Gd_consistent": t["consistent_critical"]}
 
 
 def main(**overrides) -> dict:

@@ -205,8 +205,6 @@ def test_every_study_script_is_covered():
 # scripts whose physics check fails on the committed tables: a disagreement we report, not hide (README,
 # Results); strict, so the test fails once the check passes and the mark must go
 KNOWN_FAILURES = {
-    "fig8ab": "the smallest body dumbbells' torque stays 0.014 below the Oldroyd-B body's with 2e4 and 8e4 "
-              "dumbbells (README, Fig. 8a/b)",
 }
 
 
