@@ -15,8 +15,8 @@ Gd = 0.0035 over the major semi-axis, 2·10⁴ dumbbells, dt 0.02, t = 40) with 
     python studies/advection_order.py --runs results            # the iterations = 2 point (~8 min), then as --report
     python studies/advection_order.py --runs results --report   # tables, figure and checks from disk
 
-(the re-solves of ``divergence.csv`` need the mesh the points ran on: ``FEM_FLAG_MESH_DIR`` set as
-for the sweeps).
+(the re-solves of ``divergence.csv`` use the sweeps' shared mesh cache ``runs/meshes``, the mesh the
+points ran on).
 
 Committed: ``studies/results/advection-order/`` (the sweep's table, ``profile.csv`` the mid-points'
 number density at t = 40 in shells of the level set s = sqrt(x²/b² + ρ²/a²) over its uniform value,
@@ -79,8 +79,8 @@ out = ROOT / "results" / "advection-order"
 report_only = False
 full = True  # False: the committed tables, figure and checks only
 
-PARAMETERS = ("sweep", "graddiv", "recommended", "divergence_g", "divergence_samples", "diagnostics", "oldroyd", "semi_axes", "period", "region_radius", "shells", "runs", "tables", "out",
-              "report_only", "full")
+PARAMETERS = ("sweep", "graddiv", "recommended", "divergence_g", "divergence_samples", "diagnostics", "oldroyd",
+              "semi_axes", "period", "region_radius", "shells", "runs", "tables", "out", "report_only", "full")
 SMALL = {"full": False}
 
 
@@ -114,8 +114,8 @@ def divergence_profile(p, point_dir: Path, scene, gs) -> list[dict]:
     connectors of ``point_dir``'s checkpoint, re-solved with the grad-div term g for each g in
     ``gs`` (Monte Carlo points uniform in each shell; the standard error is that of the sampling).
 
-    The mesh must be the one the run used (its cell indices): the checkpoint records it, and a
-    mismatch stops with one line (set FEM_FLAG_MESH_DIR to the run's mesh cache)."""
+    The mesh must be the one the run used (its cell indices): it is read from the sweeps' shared
+    cache ``runs/meshes``; the checkpoint records its mesh, and a mismatch stops with one line."""
     from fem_flag.cases import CASES
     from fem_flag.io.checkpoint import read_checkpoint
     from fem_flag.models.dumbbells import mesh_meta, params_from_scene
@@ -137,11 +137,11 @@ def divergence_profile(p, point_dir: Path, scene, gs) -> list[dict]:
     for g in gs:
         sc = scene.with_updates(flow={"grad_div": g})
         case = CASES[sc.geometry.kind]
-        bm = case.build_mesh(sc)
+        bm = case.build_mesh(sc, cache_dir=Path(p.runs) / "meshes")
         here, there = mesh_meta(bm.mesh), ck["meta"].get("mesh")  # None: written before checkpoints recorded it
         if (there is not None and there != here) or int(ck["state"]["cells"].max()) >= here["cells"]:
-            raise SystemExit(f"{point_dir}: its checkpoint was written on another mesh than the cache's "
-                             "(set FEM_FLAG_MESH_DIR to the run's mesh cache)")
+            raise SystemExit(f"{point_dir}: its checkpoint was written on another mesh than "
+                             f"{Path(p.runs) / 'meshes'}'s")
         params = params_from_scene(sc)
         setup = case.coupled_setup(sc, bm, solver_kind=sc.flow.solver, region_radius=params.region_radius)
         eng = CoupledEngine(setup, params)

@@ -21,8 +21,10 @@ spread spring forces) has an O(1)-relative divergence at the element scale that 
 particles out of the elements next to a rotating body (README, Results).  The term penalises
 ‖∇·u_h‖² directly; large g over-constrains P2 on a general tetrahedral mesh (the discrete
 divergence-free subspace is poor: the Newtonian torque rises, "locking"), so g is a measured
-trade (README, *Open: small dumbbells leave the layer next to a rotating surface*).  Velocity unknowns are stored component-blocked,
-``[u_x, u_y(, u_z)]``, each a scalar P2 vector in scikit-fem's numbering.
+trade (README, *The near-surface loss*; ``studies/grad_div.py``).
+
+Velocity unknowns are stored component-blocked, ``[u_x, u_y(, u_z)]``, each a scalar P2 vector in
+scikit-fem's numbering.
 
 Periodicity in x merges face dofs (``fem.periodic``); no-slip boundaries are
 removed from the unknowns; when no boundary is natural the pressure is fixed
@@ -285,7 +287,7 @@ class StokesProblem:
             out.append(B[self.pfree][:, self.free].tocsr())
         return out
 
-    def _grad_div_reduced(self) -> list:
+    def _grad_div_reduced(self) -> list | None:
         """g Pᵀ G_ij P (reduced, all dofs; G_ij = ∫ ∂_j φ ∂_i ψ), cached; None without the term."""
         if self.grad_div <= 0:
             return None
