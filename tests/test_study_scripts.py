@@ -48,7 +48,9 @@ def check_bacterium_speed(r, tmp_path):
 def check_extremes(r, tmp_path):
     rows = r["rows"]
     assert [row["case"] for row in rows] == ["b=3", "Gd=3"]
-    assert [row["outcome"] for row in rows] == ["refused", "stop"] and all(row["ok"] for row in rows)
+    # b = 3 is refused before any work; Gd = 3 runs (each bead located at its own wrapped position,
+    # engine.RUNAWAY_Q) and passes its check
+    assert [row["outcome"] for row in rows] == ["refused", "check"] and all(row["ok"] for row in rows)
     assert "| b = 3 |" in r["table"]
 
 
