@@ -32,8 +32,8 @@ the grad-div term g∫(∇·u)(∇·v) (``flow.grad_div``) at g = 0, 1, 3, 10: t
 0.029, 0.016, 0.009, 0.004.  Rerun with g = 3: the corrector's layer stays within 3σ of uniform and
 its torque reaches the continuum (1.0485 ± 0.0019 against 1.0477; without the term 1.0405 ±
 0.0020); Euler–Maruyama with the term still loses torque (1.0365 ± 0.0011: the spiral).  g = 10 with
-the corrector blew up at t = 29 (two dumbbells of different halves in the same elements stretched
-each other); g is a measured trade (README).
+the corrector blew up at t = 29 (a few dumbbells next to the body stretched without bound; the
+mechanism is not analysed); g is a measured trade (README).
 
 Checks (physics), for the grad-div run g = ``recommended``: with the corrector the mid-points stay
 uniform next to the surface (every shell s < 1.4 within 3 Poisson standard errors of 1: an
