@@ -26,10 +26,10 @@ flagellum in ``fig5cd.py`` and compared with the flagellum's at De = 0.5 (``fig5
 The Euler step with the plain Taylor–Hood velocity empties the layer next to the rotating body
 (README, the near-surface loss; ``advection_order.py``): the five smallest Gd (to Gd_a 0.6) are
 rerun with the corrector (``polymer.iterations`` 2) and the grad-div term g = 3 (``flow.grad_div``),
-``fig8-rotation-gd.toml``, drawn as red diamonds, and so is the flagellum at De 0.5
-(``fig5cd-gd.toml``, Gd 0.0055–0.55, 4·10⁴ dumbbells).  The critical Gd is given for both steps:
-of the Euler points (body here, flagellum in ``fig5cd.py``) and of the consistent ones (both here),
-each pair like with like.
+``fig8-rotation-gd.toml``, drawn as red diamonds, and so is the flagellum at De 0.5 and 1
+(``fig5cd-gd.toml``, Gd 0.0055–0.55, 4·10⁴ dumbbells; De 1 for the critical Gd's trend with De).
+The critical Gd is given for both steps: of the Euler points (body here, flagellum in
+``fig5cd.py``) and of the consistent ones (both here), each pair like with like.
 
 Checks (physics): the smallest dumbbells with the corrector and the grad-div term reproduce the
 Oldroyd-B torque within 3 standard errors plus 0.1 γ (as in fig5ab.py: the dumbbells' finite size,
@@ -152,9 +152,11 @@ def table(p, rows: dict) -> dict:
         t[motion] = {"points": pts, "critical": {k: law[k] for k in ("plateau", "plateau_se", "Gd_c", "Gd_c_95") if k in law}}
     for name, scale in (("consistent", p.minor), ("flagellum_consistent", 1.0)):
         t[name] = []
-        for r in sorted(rows.get(name, []), key=lambda r: float(r["polymer.Gd"])):
+        for r in sorted(rows.get(name, []), key=lambda r: (float(setting(r, p.sweeps[name], "polymer.De")),
+                                                            float(r["polymer.Gd"]))):
             q = {"Gd": float(r["polymer.Gd"]), "Gd_a": float(r["polymer.Gd"]) / scale, "status": r["status"],
-                 "reason": r.get("reason"), "wall_s": r.get("wall_seconds")}
+                 "reason": r.get("reason"), "wall_s": r.get("wall_seconds"),
+                 "De": float(setting(r, p.sweeps[name], "polymer.De"))}
             if r["status"] == "done":
                 q["ratio"], q["ratio_se"], q["ratio_reliable"] = value(r, "N_over_N0")
                 g = setting(r, p.sweeps[name], "polymer.gamma")
@@ -163,8 +165,10 @@ def table(p, rows: dict) -> dict:
     # plateau and critical Gd with the consistent step (Gd_a for the body, Gd over 1/k for the flagellum)
     t["consistent_critical"] = {}
     for name in ("consistent", "flagellum_consistent"):
-        law = c5.law([dict(q, Gd=q["Gd_a"]) for q in t[name]], fit_from=math.inf)
-        t["consistent_critical"][name] = {k: law[k] for k in ("plateau", "plateau_se", "Gd_c", "Gd_c_95") if k in law}
+        for de in sorted({q["De"] for q in t[name]}):
+            law = c5.law([dict(q, Gd=q["Gd_a"]) for q in t[name] if q["De"] == de], fit_from=math.inf)
+            key = name if name == "consistent" else f"{name} De {de:g}"
+            t["consistent_critical"][key] = {k: law[k] for k in ("plateau", "plateau_se", "Gd_c", "Gd_c_95") if k in law}
     ob = rows["oldroyd"][0]
     t["oldroyd"] = {"N_over_N0": value(ob, "N_over_N0")[0], "De": setting(ob, p.sweeps["oldroyd"], "polymer.De")}
     fl = json.loads(Path(p.flagellum).read_text())["laws"] if Path(p.flagellum).exists() else {}
@@ -193,10 +197,11 @@ def show(t: dict) -> None:
             continue
         star = "" if q["ratio_reliable"] else "*"
         print(f"{'':10s}{q['Gd']:8.4g} {q['Gd_a']:7.3g} {q['ratio']:.4f} ± {q['ratio_se']:.4f}{star:1s}  {q['wall_s']:.0f}")
-    print("flagellum, De 0.5, corrector + grad-div g = 3 (fig5cd-gd.toml, Gd over 1/k):")
+    print("flagellum, corrector + grad-div g = 3 (fig5cd-gd.toml, Gd over 1/k):")
     for q in t["flagellum_consistent"]:
         if q["status"] == "done":
-            print(f"{'':10s}{q['Gd']:8.4g} {q['ratio']:.4f} ± {q['ratio_se']:.4f}{'' if q['ratio_reliable'] else '*'}")
+            print(f"{'':4s}De {q['De']:<4g}{q['Gd']:8.4g} {q['ratio']:.4f} ± {q['ratio_se']:.4f}"
+                  f"{'' if q['ratio_reliable'] else '*'}")
     for name, c in t["consistent_critical"].items():
         if "Gd_c" in c:
             print(f"  {name}: plateau {c['plateau']:.3f} ± {c['plateau_se']:.3f}; critical Gd {c['Gd_c']:.3g} "
