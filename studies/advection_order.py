@@ -115,10 +115,11 @@ def divergence_profile(p, point_dir: Path, scene, gs) -> list[dict]:
     ``gs`` (Monte Carlo points uniform in each shell; the standard error is that of the sampling).
 
     The mesh must be the one the run used (its cell indices): it is read from the sweeps' shared
-    cache ``runs/meshes``; the checkpoint records its mesh, and a mismatch stops with one line."""
+    cache ``runs/meshes``; the checkpoint records its mesh, and a mismatch stops with one line
+    (:func:`fem_flag.models.dumbbells.check_restart_mesh`)."""
     from fem_flag.cases import CASES
     from fem_flag.io.checkpoint import read_checkpoint
-    from fem_flag.models.dumbbells import mesh_meta, params_from_scene
+    from fem_flag.models.dumbbells import check_restart_mesh, params_from_scene
     from fem_flag.polymer.engine import CoupledEngine
 
     ck = read_checkpoint(point_dir / "checkpoint.h5")
@@ -133,15 +134,12 @@ def divergence_profile(p, point_dir: Path, scene, gs) -> list[dict]:
             s = np.sqrt((x[:, 0] / b) ** 2 + (x[:, 1] ** 2 + x[:, 2] ** 2) / a**2)
             pts = np.concatenate([pts, x[(s >= s1) & (s < s2)]])
         samples.append((s1, s2, pts[: p.divergence_samples]))
+    case = CASES[scene.geometry.kind]
+    bm = case.build_mesh(scene, cache_dir=Path(p.runs) / "meshes")  # g does not change the mesh
+    check_restart_mesh(ck["meta"].get("mesh"), ck["state"]["cells"], bm.mesh, f"{point_dir}/checkpoint.h5")
     rows = []
     for g in gs:
         sc = scene.with_updates(flow={"grad_div": g})
-        case = CASES[sc.geometry.kind]
-        bm = case.build_mesh(sc, cache_dir=Path(p.runs) / "meshes")
-        here, there = mesh_meta(bm.mesh), ck["meta"].get("mesh")  # None: written before checkpoints recorded it
-        if (there is not None and there != here) or int(ck["state"]["cells"].max()) >= here["cells"]:
-            raise SystemExit(f"{point_dir}: its checkpoint was written on another mesh than "
-                             f"{Path(p.runs) / 'meshes'}'s")
         params = params_from_scene(sc)
         setup = case.coupled_setup(sc, bm, solver_kind=sc.flow.solver, region_radius=params.region_radius)
         eng = CoupledEngine(setup, params)

@@ -99,6 +99,28 @@ def mesh_meta(mesh) -> dict:
     return {"cells": int(mesh.t.shape[1]), "nodes": int(mesh.p.shape[1]), "sha256": h.hexdigest()[:16]}
 
 
+def check_restart_mesh(recorded: dict | None, cells: np.ndarray, mesh, where: str = "checkpoint") -> None:
+    """Refuse a dumbbell state whose cell indices refer to another mesh than ``mesh``.
+
+    ``recorded`` is the checkpoint's :func:`mesh_meta` (None for a layout that records none: then its
+    ``cells`` must exist in ``mesh``).
+
+    Raises
+    ------
+    RestartMismatch
+        One line naming both meshes.
+    """
+    here, there = mesh_meta(mesh), recorded
+    top = int(np.max(cells, initial=-1))
+    if there is None and top >= here["cells"]:  # an earlier layout records no mesh: check its cell indices
+        there = {"cells": f"> {top}", "sha256": "unrecorded"}
+    if there is not None and there != here:
+        raise RestartMismatch(
+            f"{where} was written on another mesh ({there['cells']} cells, {there['sha256']}; this run's: "
+            f"{here['cells']} cells, {here['sha256']}): resume with the mesh it was written on (the first "
+            "run's mesh cache, e.g. FEM_FLAG_MESH_DIR)")
+
+
 class DumbbellStepper:
     """One coupled step per ``advance``; observables at the start of the step (time t_n)."""
 
@@ -111,15 +133,8 @@ class DumbbellStepper:
             if restart["meta"].get("params") != params_meta(params):
                 raise ValueError(f"restart: checkpoint {restart.get('path')} was written with different params "
                                  f"({restart['meta'].get('params')})")
-            here, there = self.mesh, restart["meta"].get("mesh")
-            top = int(np.max(restart["state"]["cells"], initial=-1))
-            if there is None and top >= here["cells"]:  # an earlier layout records no mesh: check its cell indices
-                there = {"cells": f"> {top}", "sha256": "unrecorded"}
-            if there is not None and there != here:  # its cell indices would point into another mesh
-                raise RestartMismatch(
-                    f"checkpoint {restart.get('path')} was written on another mesh ({there['cells']} cells, "
-                    f"{there['sha256']}; this run's: {here['cells']} cells, {here['sha256']}): resume with the mesh "
-                    "it was written on (the first run's mesh cache, e.g. FEM_FLAG_MESH_DIR)")
+            check_restart_mesh(restart["meta"].get("mesh"), restart["state"]["cells"], engine.setup.evaluator.mesh,
+                               f"checkpoint {restart.get('path')}")
             st = restart["state"]
             self.state = CoupledState(rc=np.ascontiguousarray(st["rc"]), Q=np.ascontiguousarray(st["Q"]),
                                       cells=np.ascontiguousarray(st["cells"]), Q_eq=st.get("Q_eq"),
