@@ -146,7 +146,7 @@ class Driver:
         unsteady model (ignored by a Newtonian one).  ``timings`` holds seconds per phase."""
         timings: dict = {}
         t0 = time.perf_counter()
-        bm = self.case.build_mesh(self.scene, cache_dir=self.cache_dir)
+        bm = self.case.body_mesh(self.scene, self.case.build_mesh(self.scene, cache_dir=self.cache_dir))
         timings["mesh"] = time.perf_counter() - t0
         logger.info("mesh: %d cells (%s)", bm.stats["cells"], "cached" if bm.stats.get("cached") else "generated")
         out = self.model.run(self.scene, self.case, bm, timings, operations=operations, **model_options)

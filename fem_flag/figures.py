@@ -29,6 +29,7 @@ import logging
 from pathlib import Path
 
 import numpy as np
+from skfem import MeshTet
 
 from .fem.points import PointEvaluator
 from .fem.sampling import sample_plane
@@ -57,12 +58,17 @@ STRUCTURE_LABELS = {"trace": ("tr τ_p  (η_p ω)", False), "n1": ("N₁ = τ_θ
                     "density": ("number density n  (n_p)", False)}
 
 
+def _body_cells(mesh) -> np.ndarray:
+    """The body's cells; none on a fluid-only mesh (``flow.body = 'surface'``: the body is a hole)."""
+    return (mesh.subdomains or {}).get("body", np.zeros(0, np.int64))
+
+
 def _section(result, point_data: dict, evaluator) -> tuple[dict, dict]:
     """The fields sampled on the case's picture plane, and how to label it."""
     m, view = result.body_mesh.mesh, result.view
     p1 = {k: point_data[k] for k in CONTOURS if k in point_data}
     common = {"period": result.body_mesh.period, "p2": {"u": result.fields["u"]}, "p1": p1,
-              "body_cells": m.subdomains["body"], "evaluator": evaluator, "n": GRID}
+              "body_cells": _body_cells(m), "evaluator": evaluator, "n": GRID}
     if view["kind"] == "plane":  # a 2-D mesh: the whole period in x, |y| <= window
         x0, x1 = float(m.p[0].min()), float(m.p[0].max())
         w = min(view["window"], float(np.abs(m.p[1]).max()))
@@ -99,7 +105,7 @@ def _structure_pictures(result, out: Path, evaluator) -> dict:
     st, m, name = result.structure, result.body_mesh.mesh, result.scene.name
     e = np.asarray(st["edges"], float)
     mask = sample_plane(m, origin=(0.0, 0.0, 0.0), normal=(1.0, 0.0, 0.0), extent=((e[0], e[-1]), (e[0], e[-1])),
-                        n=GRID, period=result.body_mesh.period, body_cells=m.subdomains["body"], evaluator=evaluator)
+                        n=GRID, period=result.body_mesh.period, body_cells=_body_cells(m), evaluator=evaluator)
     body = (mask["a"], mask["b"], mask["body"])
     files = {}
     for key, (label, signed) in STRUCTURE_LABELS.items():
@@ -132,6 +138,8 @@ def pictures(result, point_data: dict, out: Path) -> dict:
     """Every PNG the result calls for (module doc), into ``out``; file kind -> path."""
     out = Path(out)
     m = result.body_mesh.mesh
+    if hasattr(m, "nvertices") and m.p.shape[1] > m.nvertices:  # curved (MeshTet2): drawn on straight cells,
+        m = MeshTet(m.p[:, : m.nvertices], m.t)  # same P2 dof numbering (vertices, then edges)
     evaluator = PointEvaluator(m, period=result.body_mesh.period)
     files = _section_pictures(result, point_data, out, evaluator)
     if result.scene.geometry.kind == "helix" and "tau_p_trace" in point_data:
@@ -139,7 +147,7 @@ def pictures(result, point_data: dict, out: Path) -> dict:
 
         continuum = (result.polymer or {}).get("model") == "oldroyd-b"
         files["png_surface"] = body_surface_png(
-            m.p.T, m.t.T, m.subdomains["body"], point_data["tau_p_trace"], out / "tau_p_surface.png",
+            m.p.T, m.t.T, _body_cells(m), point_data["tau_p_trace"], out / "tau_p_surface.png",
             label="tr(tau_p) / (eta_p omega)",
             title=f"{result.scene.name}: tr(tau_p) on the helix, one pitch, "
                   + ("at t_end" if continuum else "time-averaged"))

@@ -16,6 +16,8 @@ import tempfile
 import time
 from pathlib import Path
 
+import numpy as np
+
 from .driver import Driver, RunResult
 from .fem.resources import check_memory, forced_memory
 from .figures import pictures
@@ -257,10 +259,11 @@ def write_outputs(result: RunResult, out: Path) -> dict:
     out.mkdir(parents=True, exist_ok=True)
     files = {"results": write_json(result.to_dict(), out / "results.json")}
     m = result.body_mesh.mesh
-    body = m.subdomains["body"]
-    point_data = vertex_fields(m.p.shape[1], result.fields)
+    body = (m.subdomains or {}).get("body", np.zeros(0, np.int64))  # none on a fluid-only mesh
+    nv = getattr(m, "nvertices", m.p.shape[1])  # a curved (MeshTet2) mesh: its vertices, drawn straight
+    point_data = vertex_fields(nv, result.fields)
     if result.scene.output.vtu:
-        files["vtu"] = write_vtu(m.p.T, m.t.T, point_data, out / "fields.vtu", body_cells=body)
+        files["vtu"] = write_vtu(m.p[:, :nv].T, m.t.T, point_data, out / "fields.vtu", body_cells=body)
     if result.structure is not None:
         files["structure"] = write_structure(result.structure, out / "structure.h5")
     if result.scene.output.png:

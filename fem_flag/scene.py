@@ -30,11 +30,13 @@ Stable keys (more may be added, unknown keys are errors)::
     h_body = 0.05                      # element size at the body
     h_far = 1.5                        # element size far away
     growth = 0.5                       # size increase per unit distance
+    curved = false                     # body-surface mid-edge nodes on the exact surface (Newtonian)
     [flow]
     lateral_boundary = "zero-gradient" | "no-slip" | "rotlet"   # rotlet: Newtonian helix, unbounded far field
     penalty = 1e-7                     # ε of the body penalty term, in [1e-12, 1)
     solver = "auto" | "direct" | "schur-cg" | "minres"
     grad_div = 0.0                     # g of the grad-div term g∫(∇·u)(∇·v), ≥ 0 (Newtonian, dumbbells)
+    body = "penalty" | "surface"       # surface: body cells dropped, u = u_B on its surface (Newtonian)
     [polymer]
     model = "none" | "oldroyd-b" | "hookean" | "fene" | "auto"   # auto: fem_flag.auto picks
     De = 1.0                           # λ_H ω          (dumbbell models)
@@ -173,6 +175,8 @@ class MeshSpec(_Strict):
     h_body: Positive = 0.05
     h_far: Positive = 1.5
     growth: Positive = 0.5
+    # isoparametric P2 body surface (fem_flag.mesh.surface): Newtonian scenes only
+    curved: bool = False
 
     @model_validator(mode="after")
     def _check(self):
@@ -188,7 +192,7 @@ PENALTY_MIN = 1e-12
 
 #: Scene keys added after sweeps' run directories were keyed by :meth:`Scene.hash`, with their
 #: defaults: left out of the hash at the default (a scene that does not set them hashes as before).
-LATER_KEYS = {("flow", "grad_div"): 0.0}
+LATER_KEYS = {("flow", "grad_div"): 0.0, ("flow", "body"): "penalty", ("mesh", "curved"): False}
 
 
 class FlowSpec(_Strict):
@@ -200,6 +204,9 @@ class FlowSpec(_Strict):
     # g ∫ (∇·u)(∇·v): makes the particles' Taylor–Hood velocity closer to divergence-free
     # (fem_flag.fem.stokes; the measured trade in README, Results)
     grad_div: Annotated[Float, Field(ge=0)] = 0.0
+    # penalty: the body's cells forced to u_B (the default, any model); surface: the body cells
+    # dropped and u = u_B imposed on its surface (Newtonian; fem_flag.mesh.surface)
+    body: Literal["penalty", "surface"] = "penalty"
 
     @model_validator(mode="after")
     def _check(self):
@@ -406,6 +413,10 @@ class Scene(_Strict):
                 f"mesh.h_body = {self.mesh.h_body} must be smaller than the body thickness "
                 f"{self.geometry.thickness:.4g}"
             )
+        for on, key in ((self.flow.body == "surface", "flow.body = 'surface'"), (self.mesh.curved, "mesh.curved")):
+            if on and (self.polymer.model != "none" or self.geometry.kind == "sheet"):
+                raise ValueError(f"{key}: built for Newtonian helix and spheroid scenes (polymer.model = 'none'); "
+                                 "dumbbells must enter the body cells to bounce back and are located in straight cells")
         if self.polymer.model == "auto":
             if self.time is None and self.polymer.gamma > 0:
                 raise ValueError("time: polymer.model = 'auto' with gamma > 0 needs [time] dt and t_end")

@@ -65,13 +65,15 @@ def test_embedded_scenes_load_and_hash_stably():
 
 
 def test_later_keys_at_their_defaults_keep_the_hash():
-    # Run directories are keyed by Scene.hash: a key added later (flow.grad_div) must not change the
-    # hash of a scene that leaves it at its default, and must change it when set.
+    # Run directories are keyed by Scene.hash: a key added later (flow.grad_div, flow.body,
+    # mesh.curved) must not change the hash of a scene that leaves it at its default, and must
+    # change it when set.
     a = load_scene("spheroid-rotation")
     assert a.with_updates(flow={"grad_div": 0.0}).hash() == a.hash()
     assert a.with_updates(flow={"grad_div": 3.0}).hash() != a.hash()
     d = a.to_dict()
-    del d["flow"]["grad_div"]  # the dump before the key existed
+    for section, key in (("flow", "grad_div"), ("flow", "body"), ("mesh", "curved")):
+        del d[section][key]  # the dump before the keys existed
     import hashlib
     import json
 

@@ -3,7 +3,10 @@
 A *case* knows its geometry and nothing about the constitutive model:
 
 - ``build_mesh(scene, cache_dir)``: the scene's mesh (a :class:`~fem_flag.mesh.BodyMesh`);
-- ``operator(scene, bm)``: the Taylor–Hood operator with its walls and penalty body;
+- ``body_mesh(scene, bm)``: that mesh as the flow sees it: unchanged for the penalty body,
+  fluid-only for ``flow.body = "surface"`` and with a curved body surface for ``mesh.curved``
+  (:mod:`fem_flag.mesh.surface`; the case supplies the exact surface, ``surface_projection``);
+- ``operator(scene, bm)``: the Taylor–Hood operator with its walls and penalty (or surface) body;
 - ``newtonian(scene, problem, solver, bm)``: the Newtonian observables and fields;
 - ``coupled_setup(...)``: the hooks the dumbbell engine needs (seeding, bounce-back, per-step
   observables, frame drift), as a :class:`~fem_flag.polymer.engine.CoupledSetup`;
@@ -29,6 +32,7 @@ from fem_flag.fem.observables import body_force_and_torque
 from fem_flag.fem.points import PointEvaluator
 from fem_flag.fem.solvers import make_solver
 from fem_flag.fem.stokes import StokesProblem, assemble_stokes
+from fem_flag.mesh.surface import curve_interface, fluid_only
 
 logger = logging.getLogger(__name__)
 
@@ -86,16 +90,32 @@ class Case:
     def build_mesh(self, scene, cache_dir=None):  # pragma: no cover - every case defines it
         raise NotImplementedError
 
+    def surface_projection(self, scene) -> Callable[[np.ndarray], np.ndarray]:
+        """``project(x)``: points (3, n) near the body surface onto the exact surface (``mesh.curved``)."""
+        raise ValueError(f"mesh.curved: no exact surface is known for geometry.kind = {self.kind!r}")
+
+    def body_mesh(self, scene, bm):
+        """The mesh the flow is solved on (module doc): fluid-only for ``flow.body = 'surface'``,
+        curved at the body surface for ``mesh.curved``."""
+        if scene.flow.body == "surface":
+            bm = fluid_only(bm)
+        if scene.mesh.curved:
+            bm = curve_interface(bm, self.surface_projection(scene))
+        return bm
+
     def walls(self, scene, bm) -> np.ndarray | None:
         """No-slip facets: the lateral boundary when ``flow.lateral_boundary = 'no-slip'``."""
         return lateral_facets(bm) if scene.flow.lateral_boundary == "no-slip" else None
 
     def operator(self, scene, bm, penalty: float | None = None) -> StokesProblem:
-        """The scene's Taylor–Hood operator on ``bm``."""
-        return assemble_stokes(bm.mesh, body_cells=bm.mesh.subdomains["body"],
+        """The scene's Taylor–Hood operator on ``bm`` (the mesh of :meth:`body_mesh`)."""
+        surface = scene.flow.body == "surface"
+        empty = np.zeros(0, np.int64)
+        return assemble_stokes(bm.mesh, body_cells=empty if surface else bm.mesh.subdomains["body"],
                                penalty=scene.flow.penalty if penalty is None else penalty,
                                period=bm.period, no_slip_facets=self.walls(scene, bm),
-                               grad_div=scene.flow.grad_div)
+                               grad_div=scene.flow.grad_div,
+                               body_facets=bm.mesh.boundaries["interface"] if surface else None)
 
     def factored(self, scene, bm, solver_kind: str | None = None) -> tuple[StokesProblem, object, dict]:
         """Assemble and factor, timed."""
@@ -112,7 +132,7 @@ class Case:
         """results.json's ``mesh`` entry."""
         return {
             "cells": int(bm.mesh.t.shape[1]),
-            "body_cells": int(bm.mesh.subdomains["body"].size),
+            "body_cells": int((bm.mesh.subdomains or {}).get("body", np.zeros(0)).size),
             "nodes": int(bm.mesh.p.shape[1]),
             "velocity_dofs": int(3 * problem.n_free),
             "pressure_dofs": int(problem.n_pressure),
@@ -156,8 +176,8 @@ class Case:
 def respond(problem: StokesProblem, solver, U: float, omega: float):
     """Solve the rigid motion (U along x, ω about x); return u, p, F, N (body on fluid)."""
     uB = problem.rigid_velocity(U=U, omega=omega)
-    u, p = problem.expand(solver.solve(problem.rhs(body_velocity=uB)))
-    F, N = body_force_and_torque(problem, u, uB)
+    u, p = problem.expand(solver.solve(problem.rhs(body_velocity=uB)), body_velocity=uB)
+    F, N = body_force_and_torque(problem, u, uB, p)
     return u, p, F, N
 
 

@@ -34,10 +34,12 @@ from fem_flag.fem.observables import (
     body_force_and_torque,
     boundary_mean,
     boundary_weights,
+    reaction_force_and_torque,
 )
 from fem_flag.fem.points import bounce_helix, helix_boundary
 from fem_flag.fem.solvers import make_solver
 from fem_flag.mesh import helix_mesh
+from fem_flag.mesh.surface import helix_projection
 from fem_flag.polymer.engine import CoupledSetup
 from fem_flag.polymer.oldroyd import OldroydBSolver
 
@@ -87,6 +89,11 @@ class HelixCase(Case):
         return helix_mesh(pitch_angle=g.pitch_angle, filament_radius=g.filament_radius,
                           lateral_size=g.lateral_size, h_body=m.h_body, h_far=m.h_far, growth=m.growth,
                           cache_dir=cache_dir, shift=g.shift)
+
+    def surface_projection(self, scene):
+        """The tube of radius r_f around the centreline (phase −2π·shift, as the mesh builder)."""
+        g = scene.geometry
+        return helix_projection(math.cos(g.phi), math.sin(g.phi), g.filament_radius, -2 * math.pi * g.shift)
 
     def drift(self, scene) -> np.ndarray:
         """Advection drift of the helix frame, α x̂ (module doc)."""
@@ -176,7 +183,8 @@ def with_rotlet_far_field(problem, solver, bm, u, p, F, N):
     """
     load = rotlet_traction_load(problem, lateral_facets(bm))
     u1, p1 = problem.expand(solver.solve(problem.rhs(load=load)))
-    F1, N1 = body_force_and_torque(problem, u1, np.zeros_like(u1))
+    F1, N1 = (reaction_force_and_torque(problem, u1, p1, load=load) if problem.surface_body
+              else body_force_and_torque(problem, u1, np.zeros_like(u1)))
     gamma = float(N[0] / (bm.period - N1[0]))
     return u + gamma * u1, p + gamma * p1, F + gamma * F1, N + gamma * N1, gamma
 

@@ -27,6 +27,7 @@ import numpy as np
 from fem_flag.fem.points import bounce_spheroid, reflect_lateral
 from fem_flag.kernels import coupled as KC
 from fem_flag.mesh import spheroid_mesh
+from fem_flag.mesh.surface import spheroid_projection
 from fem_flag.polymer.dumbbells import equilibrium_sample
 from fem_flag.polymer.engine import CoupledSetup
 
@@ -58,6 +59,11 @@ class SpheroidCase(Case):
         return spheroid_mesh(semi_axes=tuple(g.semi_axes), box=tuple(g.box), outer=g.outer,
                              periodic=g.period is not None, h_body=m.h_body, h_far=m.h_far, growth=m.growth,
                              cache_dir=cache_dir)
+
+    def surface_projection(self, scene):
+        """The spheroid (x/b)² + (y² + z²)/a² = 1."""
+        b_major, a_minor = scene.geometry.semi_axes
+        return spheroid_projection(b_major, a_minor)
 
     def newtonian(self, scene, problem, solver, bm) -> tuple[dict, dict]:
         if scene.geometry.motion == "rotation":

@@ -10,6 +10,20 @@ f_f = (1/ε)(u_B − u) on B (the penalty term of the weak form in
 so a held rotation at ω > 0 about +x has N_x > 0 (the motor torque), and a body
 translated at U > 0 along +x has a drag F_x > 0.  The integrals are exact for
 P2 fields: the constant and the coordinate functions are P2 interpolants.
+
+A body that is a boundary (``flow.body = "surface"``: u = u_B on its surface dofs) has no
+penalty force; its force and torque are the consistent reactions (:func:`reaction_force_and_torque`)
+
+    r_c = a(u, φ_c) − b(φ_c, p)  at every body-surface dof c,   F = Σ_c r_c,  N = Σ_c x_c × r_c,
+
+the load each surface dof needs to hold its value, i.e. ∫_S σn·v for the discrete test function v
+that is rigid on S and vanishes one element away.  a must be the *symmetric-stress* form
+∫ (∇u + ∇uᵀ):∇v (with the grad-div term if present), not the operator's ∇u:∇v: the two give
+the same flow (they differ by ∫ (∇u)ᵀ:∇v, which vanishes for divergence-free u and a v that
+vanishes on the boundary) but not the same traction: ∇u:∇v's natural traction (∇u)n − pn
+misses the (∇u)ᵀn that a rigid interior carries, which is why the penalty force (the body's
+interior included) is right and the Laplacian reaction is not (a rotating sphere: 2/3 of the
+true torque).
 """
 
 from __future__ import annotations
@@ -20,6 +34,10 @@ import numpy as np
 import scipy.sparse as sp
 from skfem import FacetBasis
 
+from skfem import asm
+
+from .bcs import representative_dofs
+from .forms import grad_div as _cross
 from .forms import one as _one
 from .stokes import StokesProblem
 
@@ -68,8 +86,57 @@ def penalty_force_and_torque(
     return F, N
 
 
+def _reaction_rows(problem: StokesProblem) -> tuple:
+    """The symmetric-stress rows of the body-surface dofs (cached on the problem): velocity blocks
+    [i][j] (n_body, n_reduced) and pressure blocks [i] (n_body, n_p reduced), and the dofs' x."""
+    if "reaction" not in problem._cache:
+        P, Pp, body, d = problem.Pu, problem.Pp, problem.body_dofs, problem.dim
+        K = (P.T @ problem.K @ P).tocsr()[body]
+        rows = [[None] * d for _ in range(d)]
+        for i in range(d):
+            for j in range(d):
+                # (∇u)ᵀ:∇v for test component i, trial j: ∫ ∂_i u_j ∂_j v_i (the grad-div form's indices swapped)
+                Cij = asm(_cross(j, i), problem.ubasis)
+                if problem.grad_div > 0:
+                    Cij = Cij + problem.grad_div * asm(_cross(i, j), problem.ubasis)
+                Cij = (P.T @ Cij @ P).tocsr()[body]
+                rows[i][j] = (Cij + K).tocsr() if i == j else Cij
+        B = [(Pp.T @ Di @ P).tocsr()[:, body].T.tocsr() for Di in problem.D]
+        x = problem.ubasis.doflocs[:, representative_dofs(P)[body]]
+        problem._cache["reaction"] = (rows, B, x)
+    return problem._cache["reaction"]
+
+
+def reaction_force_and_torque(problem: StokesProblem, u: np.ndarray, p: np.ndarray,
+                              load: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Force and torque the body exerts on the fluid when the body is a boundary (module doc).
+
+    Parameters
+    ----------
+    u : (3, n_u) array
+        Velocity at the full P2 dofs (ω/k), with the body-surface values set (``expand``).
+    p : (n_p,) array
+        Pressure at the full P1 dofs.
+    load : (3, n_u) array, optional
+        The load vector of the solve (subtracted: the reaction is what holds the dofs beyond it).
+
+    Returns
+    -------
+    F, N : (3,) arrays, units η_s ω/k² and η_s ω/k³; N about the x axis through the origin.
+    """
+    rows, B, x = _reaction_rows(problem)
+    rep, prep = representative_dofs(problem.Pu), representative_dofs(problem.Pp)
+    ur, pr = u[:, rep], p[prep]
+    r = np.array([sum(rows[i][j] @ ur[j] for j in range(problem.dim)) - B[i] @ pr for i in range(problem.dim)])
+    if load is not None:
+        r -= (problem.Pu.T @ np.asarray(load).T).T[:, problem.body_dofs]
+    F = r.sum(axis=1)
+    N = np.array([x[1] @ r[2] - x[2] @ r[1], x[2] @ r[0] - x[0] @ r[2], x[0] @ r[1] - x[1] @ r[0]])
+    return F, N
+
+
 def body_force_and_torque(
-    problem: StokesProblem, u: np.ndarray, u_body: np.ndarray
+    problem: StokesProblem, u: np.ndarray, u_body: np.ndarray, p: np.ndarray | None = None
 ) -> tuple[np.ndarray, np.ndarray]:
     """Force (3,) and torque (3,) about the x axis exerted by the body on the fluid.
 
@@ -77,11 +144,22 @@ def body_force_and_torque(
     ----------
     u, u_body : (3, n_u) arrays
         Fluid velocity and rigid body velocity at the P2 dofs (ω/k).
+    p : (n_p,) array, optional
+        Pressure; needed when the body is a boundary (:func:`reaction_force_and_torque`).
 
     Returns
     -------
     F, N : arrays in units η_s ω/k² and η_s ω/k³ (:func:`penalty_force_and_torque`).
+
+    Raises
+    ------
+    ValueError
+        A surface body without the pressure.
     """
+    if problem.surface_body:
+        if p is None:
+            raise ValueError("body_force_and_torque: a surface body's reaction needs the pressure p")
+        return reaction_force_and_torque(problem, u, p)
     return penalty_force_and_torque(problem.M_body, problem.penalty, u, u_body, problem.ubasis.doflocs)
 
 

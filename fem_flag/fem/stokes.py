@@ -30,6 +30,12 @@ Periodicity in x merges face dofs (``fem.periodic``); no-slip boundaries are
 removed from the unknowns; when no boundary is natural the pressure is fixed
 by pinning one pressure unknown to zero (``fem.bcs``).
 
+Body as a boundary (``body_facets``, the scene's ``flow.body = "surface"``, on a fluid-only mesh
+from :mod:`fem_flag.mesh.surface`): the body-surface velocity dofs are removed from the unknowns
+like a wall's and carry the rigid velocity u_B, lifted into the right-hand side; there is no
+penalty term.  The force and torque are then the consistent reactions at those dofs
+(:mod:`fem_flag.fem.observables`).  On a curved (``MeshTet2``) mesh the bases are isoparametric.
+
 Layers: :func:`assemble_blocks` builds the bases, the full-mesh blocks
 (stiffness, body mass, divergence) and the periodic merges for triangles and
 tetrahedra; :func:`saddle_matrix` puts reduced blocks into the saddle matrix
@@ -83,7 +89,8 @@ def taylor_hood_elements(mesh, stress_degree: int | None = None) -> tuple:
     Raises
     ------
     TypeError
-        When the mesh is neither a linear ``MeshTri`` nor ``MeshTet``.
+        When the mesh is neither a ``MeshTri`` nor a ``MeshTet`` (linear, or quadratic ``MeshTet2``
+        with isoparametric cells).
     """
     if isinstance(mesh, MeshTri):
         P1, P2 = ElementTriP1, ElementTriP2
@@ -230,6 +237,9 @@ class StokesProblem:
         Space dimension (number of velocity components).
     grad_div : float
         g of the grad-div term g ∫ (∇·u)(∇·v) (module doc; 0: none).
+    body_dofs : int array
+        Reduced velocity dofs on the body surface when the body is a boundary (module doc);
+        empty for the penalty body.  They are among the fixed dofs and carry u_B.
     """
 
     mesh: object
@@ -247,12 +257,18 @@ class StokesProblem:
     timings: dict = field(default_factory=dict)
     dim: int = 3
     grad_div: float = 0.0
+    body_dofs: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
     _cache: dict = field(default_factory=dict, repr=False)
 
     @property
     def fixed(self) -> np.ndarray:
-        """Reduced velocity dofs on no-slip walls."""
+        """Reduced velocity dofs with prescribed values: no-slip walls and a body surface."""
         return np.setdiff1d(np.arange(self.Pu.shape[1]), self.free)
+
+    @property
+    def surface_body(self) -> bool:
+        """True when the body is a boundary carrying u_B (module doc), False for the penalty body."""
+        return self.body_dofs.size > 0
 
     # --- sizes -----------------------------------------------------------
     @property
@@ -327,7 +343,8 @@ class StokesProblem:
         Parameters
         ----------
         body_velocity : (3, n_u) array, optional
-            Rigid-body velocity u_B at the P2 dof locations (ω/k).
+            Rigid-body velocity u_B at the P2 dof locations (ω/k): the penalty term's data, or the
+            values of the body-surface dofs (:attr:`surface_body`; :meth:`expand` needs the same).
         load : (3, n_u) array, optional
             Assembled load vector ⟨f, φ⟩ of an external body force (e.g. the
             polymer spring forces spread onto the mesh).
@@ -338,15 +355,15 @@ class StokesProblem:
             needs the same value.
         """
         f = np.zeros((self.dim, self.n_u))
-        if body_velocity is not None:
+        if body_velocity is not None and not self.surface_body:
             f += (self.M_body @ body_velocity.T).T / self.penalty
         if load is not None:
             f += load
         fr = (self.Pu.T @ f.T).T[:, self.free]
         g = np.zeros(self.n_pressure)
-        if wall_velocity is not None and self.fixed.size:
+        w = self.fixed_values(wall_velocity, body_velocity)
+        if w is not None:
             A, B, C = self._lifting_blocks()
-            w = self.wall_values(wall_velocity)
             for i in range(self.dim):
                 fr[i] -= A @ w[i]
                 g += B[i] @ w[i]
@@ -354,6 +371,18 @@ class StokesProblem:
                     for j in range(self.dim):
                         fr[i] -= C[i][j] @ w[j]
         return np.concatenate([fr.ravel(), g])
+
+    def fixed_values(self, wall_velocity=None, body_velocity: np.ndarray | None = None) -> np.ndarray | None:
+        """(dim, n_fixed) values of the fixed dofs: walls from ``wall_velocity`` (default at rest),
+        body-surface dofs from ``body_velocity`` (default at rest); None when all are zero."""
+        body = body_velocity is not None and self.surface_body
+        if not self.fixed.size or (wall_velocity is None and not body):
+            return None
+        w = np.zeros((self.dim, self.fixed.size)) if wall_velocity is None else self.wall_values(wall_velocity)
+        if body:
+            at = np.searchsorted(self.fixed, self.body_dofs)
+            w[:, at] = np.asarray(body_velocity)[:, representative_dofs(self.Pu)[self.body_dofs]]
+        return w
 
     def wall_values(self, wall_velocity) -> np.ndarray:
         """(dim, n_fixed) wall velocities at the reduced wall dofs (ω/k)."""
@@ -371,12 +400,15 @@ class StokesProblem:
             self._cache["lifting"] = (A[self.free][:, fixed].tocsr(), B, C)
         return self._cache["lifting"]
 
-    def expand(self, x: np.ndarray, wall_velocity: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
-        """Map a reduced solution to full fields ``u`` (3, n_u) and ``p`` (n_p,)."""
+    def expand(self, x: np.ndarray, wall_velocity: np.ndarray | None = None,
+               body_velocity: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """Map a reduced solution to full fields ``u`` (3, n_u) and ``p`` (n_p,), with the fixed dofs'
+        values of :meth:`fixed_values` (the same wall and body velocities :meth:`rhs` had)."""
         nf = self.n_free
         ured = np.zeros((self.dim, self.Pu.shape[1]))
-        if wall_velocity is not None:
-            ured[:, self.fixed] = self.wall_values(wall_velocity)
+        w = self.fixed_values(wall_velocity, body_velocity)
+        if w is not None:
+            ured[:, self.fixed] = w
         ured[:, self.free] = x[: self.dim * nf].reshape(self.dim, nf)
         pred = np.zeros(self.Pp.shape[1])
         pred[self.pfree] = x[self.dim * nf :]
@@ -395,6 +427,7 @@ def assemble_stokes(
     period: float | None = None,
     no_slip_facets: np.ndarray | None = None,
     grad_div: float = 0.0,
+    body_facets: np.ndarray | None = None,
 ) -> StokesProblem:
     """Assemble the Taylor–Hood operator of a body-in-box mesh.
 
@@ -413,6 +446,9 @@ def assemble_stokes(
         natural (zero-gradient).
     grad_div : float
         g ≥ 0 of the grad-div term (module doc).
+    body_facets : int array, optional
+        Facets of the body surface when the body is a boundary (module doc; ``body_cells`` then
+        empty): their dofs carry u_B.
     """
     if penalty <= 0:
         raise ValueError(f"penalty must be > 0, got {penalty}")
@@ -427,9 +463,14 @@ def assemble_stokes(
     fixed = np.zeros(th.Pu.shape[1], dtype=bool)
     if walls.size:
         fixed[boundary_dofs(th.ubasis, th.Pu, walls)] = True
+    surface = np.zeros(0, np.int64) if body_facets is None else np.asarray(body_facets, dtype=np.int64)
+    if surface.size and th.body_cells.size:
+        raise ValueError("assemble_stokes: a body is either cells (penalty) or a surface, not both")
+    body_dofs = boundary_dofs(th.ubasis, th.Pu, surface) if surface.size else np.zeros(0, np.int64)
+    fixed[body_dofs] = True
     free = np.flatnonzero(~fixed)
     pfree = np.arange(th.Pp.shape[1])
-    if natural_facets(mesh, walls, period).size == 0:
+    if natural_facets(mesh, np.concatenate([walls, surface]).astype(np.int64), period).size == 0:
         pfree = pfree[1:]  # pressure defined up to a constant: pin one unknown
         logger.info("no natural boundary: pressure pinned at one node")
     t2 = time.perf_counter()
@@ -449,6 +490,7 @@ def assemble_stokes(
         timings={"assemble": t1 - t0, "reduce": t2 - t1},
         dim=mesh.dim(),
         grad_div=float(grad_div),
+        body_dofs=body_dofs,
     )
     logger.info(
         "Taylor–Hood: %d cells, %d velocity unknowns, %d pressure unknowns (assembly %.2f s)",
