@@ -2,10 +2,10 @@
 (not a test; a full run is long: ~15–30 min per version on 2 quiet cores at the defaults).
 
     python benchmarks/coupled_point.py [--old PATH] [--dumbbells 2e5] [--dt 0.02] [--t-end 20]
-                                       [--threads 2] [--mesh default|coarse]
+                                       [--threads 2] [--mesh default|coarse] [--no-twins]
 
 The point: default helix mesh (scene ``helix-newtonian``), Hookean dumbbells, De 1, Gd 0.55,
-γ 0.05, self-exclusion and the control-variate twins on, seed 1.  Each version runs the scene
+γ 0.05, self-exclusion and (unless ``--no-twins``) the control-variate twins on, seed 1.  Each version runs the scene
 through the public API (``fem_flag.run``) in a fresh process importing its own fem_flag; printed
 per version: wall time, and for U/U0 and N/N0 (raw and twin-corrected) over the second half of
 the run the mean, the standard error (autocorrelation time, :func:`fem_flag.stats.quasi_steady`),
@@ -29,6 +29,7 @@ WORKER = r"""
 import json, sys, time
 import numba
 N, dt, t_end, threads, mesh = float(sys.argv[1]), float(sys.argv[2]), float(sys.argv[3]), int(sys.argv[4]), sys.argv[5]
+twins = sys.argv[6] == "1"
 numba.set_num_threads(threads)
 import numpy as np
 import fem_flag
@@ -37,7 +38,7 @@ from fem_flag.scene import load_scene, scene_from_dict
 from fem_flag.stats import quasi_steady
 
 poly = {"model": "hookean", "De": 1.0, "Gd": 0.55, "gamma": 0.05, "dumbbells": int(N), "seed": 1,
-        "control_variate": True}
+        "control_variate": twins}
 if mesh == "coarse":
     scene = scene_from_dict({"geometry": {"kind": "helix", "filament_radius": 0.2, "lateral_size": 6.0},
                              "mesh": {"h_body": 0.1, "h_far": 1.0}, "polymer": poly,
@@ -55,7 +56,8 @@ print("@@" + json.dumps({"fem_flag": fem_flag.__file__, "wall": wall,
 
 
 def run_worker(root: Path, a) -> dict:
-    return checkout.run_worker(root, WORKER, str(a.dumbbells), str(a.dt), str(a.t_end), str(a.threads), a.mesh)
+    return checkout.run_worker(root, WORKER, str(a.dumbbells), str(a.dt), str(a.t_end), str(a.threads), a.mesh,
+                               "0" if a.no_twins else "1")
 
 
 def main():
@@ -66,6 +68,7 @@ def main():
     ap.add_argument("--t-end", type=float, default=20.0)
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--mesh", choices=["default", "coarse"], default="default")
+    ap.add_argument("--no-twins", action="store_true", help="without the control-variate twins (one load fewer)")
     a = ap.parse_args()
     versions = {"new": ROOT} | ({"old": a.old.resolve()} if a.old else {})
     res = {}
@@ -74,7 +77,7 @@ def main():
         res[name] = run_worker(root, a)
         print(f"{name}: done in {time.perf_counter() - t0:.0f} s", file=sys.stderr, flush=True)
     print(f"\n{a.mesh} helix mesh, Hookean De 1, Gd 0.55, gamma 0.05, {a.dumbbells:.0e} dumbbells, dt {a.dt}, "
-          f"t_end {a.t_end}, twins on, {a.threads} threads")
+          f"t_end {a.t_end}, twins {'off' if a.no_twins else 'on'}, {a.threads} threads")
     for name, r in res.items():
         print(f"{name}: wall {r['wall']:.0f} s")
         for k, s in r["stats"].items():
