@@ -31,6 +31,7 @@ Stable keys (more may be added, unknown keys are errors)::
     h_far = 1.5                        # element size far away
     growth = 0.5                       # size increase per unit distance
     curved = false                     # body-surface mid-edge nodes on the exact surface (Newtonian)
+    interior_growth = 0.0              # size increase per unit depth inside the body (0: h_body)
     [flow]
     lateral_boundary = "zero-gradient" | "no-slip" | "rotlet"   # rotlet: Newtonian helix, unbounded far field
     penalty = 1e-7                     # ε of the body penalty term, in [1e-12, 1)
@@ -177,6 +178,9 @@ class MeshSpec(_Strict):
     growth: Positive = 0.5
     # isoparametric P2 body surface (fem_flag.mesh.surface): Newtonian scenes only
     curved: bool = False
+    # size increase per unit depth inside the body (fem_flag.mesh.gmsh_tools): the penalty body
+    # needs only its rigid motion there; 0 keeps h_body throughout
+    interior_growth: Annotated[Float, Field(ge=0)] = 0.0
 
     @model_validator(mode="after")
     def _check(self):
@@ -192,7 +196,8 @@ PENALTY_MIN = 1e-12
 
 #: Scene keys added after sweeps' run directories were keyed by :meth:`Scene.hash`, with their
 #: defaults: left out of the hash at the default (a scene that does not set them hashes as before).
-LATER_KEYS = {("flow", "grad_div"): 0.0, ("flow", "body"): "penalty", ("mesh", "curved"): False}
+LATER_KEYS = {("flow", "grad_div"): 0.0, ("flow", "body"): "penalty", ("mesh", "curved"): False,
+              ("mesh", "interior_growth"): 0.0}
 
 
 class FlowSpec(_Strict):
@@ -425,6 +430,8 @@ class Scene(_Strict):
             raise ValueError("time: a Newtonian scene has no time loop; [time] needs a polymer model")
         if self.polymer.model == "none" and self.output.fields_every is not None:
             raise ValueError("output.fields_every: a Newtonian scene has no time loop to write fields from")
+        if self.geometry.kind == "sheet" and self.mesh.interior_growth > 0:
+            raise ValueError("mesh.interior_growth: the sheet's mapped mesh has no body interior to coarsen")
         if self.geometry.kind == "sheet":
             if self.polymer.model in ("hookean", "fene"):
                 ps, g = self.polymer, self.geometry

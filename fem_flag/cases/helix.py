@@ -88,7 +88,7 @@ class HelixCase(Case):
         g, m = scene.geometry, scene.mesh
         return helix_mesh(pitch_angle=g.pitch_angle, filament_radius=g.filament_radius,
                           lateral_size=g.lateral_size, h_body=m.h_body, h_far=m.h_far, growth=m.growth,
-                          cache_dir=cache_dir, shift=g.shift)
+                          cache_dir=cache_dir, shift=g.shift, interior_growth=m.interior_growth)
 
     def surface_projection(self, scene):
         """The tube of radius r_f around the centreline (phase −2π·shift, as the mesh builder)."""

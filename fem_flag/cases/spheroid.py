@@ -58,7 +58,7 @@ class SpheroidCase(Case):
         g, m = scene.geometry, scene.mesh
         return spheroid_mesh(semi_axes=tuple(g.semi_axes), box=tuple(g.box), outer=g.outer,
                              periodic=g.period is not None, h_body=m.h_body, h_far=m.h_far, growth=m.growth,
-                             cache_dir=cache_dir)
+                             cache_dir=cache_dir, interior_growth=m.interior_growth)
 
     def surface_projection(self, scene):
         """The spheroid (x/b)² + (y² + z²)/a² = 1."""

@@ -128,6 +128,8 @@ def add_distance_threshold(
     sampling: int = 100,
     dist_offset: float = 0.0,
     distance_field: int | None = None,
+    interior_growth: float = 0.0,
+    interior_depth: float = 0.0,
 ) -> int:
     """Install the background size field ``min(h_far, h_body + growth*d)``.
 
@@ -139,7 +141,10 @@ def add_distance_threshold(
     minus the tube radius is the exact distance to the tube surface, and
     curve distances are cheap (surface distances are slow in gmsh 4.15:
     ~1 s per 1D mesh even at low sampling).  Where ``d <= 0`` (inside the
-    body) the size is ``h_body``.
+    body) the size is ``h_body``, or with ``interior_growth`` = g_in > 0 it grows inwards,
+    ``h_body + g_in·|d|`` down to the depth ``interior_depth`` (the body's half-thickness): the
+    penalty needs only the rigid motion inside, which P2 holds exactly on any cell size, so the
+    interior cells are unknowns that buy nothing (half the unknowns of the default helix).
 
     Parameters
     ----------
@@ -157,6 +162,10 @@ def add_distance_threshold(
         Distance (length units) at which the growth starts.
     distance_field : int, optional
         Tag of a field giving the distance (length units).
+    interior_growth : float
+        Size increase per unit depth inside the body (dimensionless; 0: ``h_body`` throughout).
+    interior_depth : float
+        Largest depth of the body below its surface (length units), where the growth stops.
 
     Returns
     -------
@@ -180,6 +189,19 @@ def add_distance_threshold(
     f.setNumber(ft, "DistMin", dist_offset)
     f.setNumber(ft, "DistMax", dist_offset + (h_far - h_body) / growth)
     f.setNumber(ft, "Sigmoid", 0)  # linear ramp
+    if interior_growth > 0 and interior_depth > 0:
+        # inside: h_body at the surface (d = dist_offset) rising to h_body + g_in·depth at the
+        # deepest point; outside this ramp is h_body, below the exterior one, so the max is right
+        fi = f.add("Threshold")
+        f.setNumber(fi, "InField", fd)
+        f.setNumber(fi, "SizeMin", min(h_far, h_body + interior_growth * interior_depth))
+        f.setNumber(fi, "SizeMax", h_body)
+        f.setNumber(fi, "DistMin", dist_offset - interior_depth)
+        f.setNumber(fi, "DistMax", dist_offset)
+        f.setNumber(fi, "Sigmoid", 0)
+        fm = f.add("Max")
+        f.setNumbers(fm, "FieldsList", [ft, fi])
+        ft = fm
     f.setAsBackgroundMesh(ft)
     return ft
 

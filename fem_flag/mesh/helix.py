@@ -146,7 +146,7 @@ def _validate(pitch_angle, filament_radius, lateral_size, h_body, h_far, growth)
     return alpha, rh, lx, rf, L, h_body, h_far, growth
 
 
-def _build(tmp: Path, alpha, rh, lx, rf, L, h_body, h_far, growth, phase=0.0) -> dict:
+def _build(tmp: Path, alpha, rh, lx, rf, L, h_body, h_far, growth, phase=0.0, interior_growth=0.0) -> dict:
     t0 = time.perf_counter()
     with gmsh_session("helix") as gmsh:
         occ = gmsh.model.occ
@@ -218,6 +218,8 @@ def _build(tmp: Path, alpha, rh, lx, rf, L, h_body, h_far, growth, phase=0.0) ->
             curves=[centreline],
             sampling=max(200, math.ceil(4 * arclength / h_body)),
             dist_offset=rf,
+            interior_growth=interior_growth,
+            interior_depth=rf,
         )
         generate_and_optimize(gmsh)
         moved = snap_periodic_nodes(gmsh)
@@ -238,6 +240,7 @@ def helix_mesh(
     cache_dir: Path | None = None,
     refresh: bool = False,
     shift: float = 0.0,
+    interior_growth: float = 0.0,
 ) -> BodyMesh:
     """Periodic tetrahedral mesh of one pitch of a helical filament in a box.
 
@@ -268,6 +271,9 @@ def helix_mesh(
         Translation of the helix along +x as a fraction of the pitch
         (dimensionless, [0, 1)); the box stays fixed.  By helical symmetry this
         equals a rotation by −2π·shift about x; physics must not change.
+    interior_growth : float
+        Size increase per unit depth inside the filament (dimensionless, ≥ 0; 0: ``h_body``
+        throughout; :func:`.gmsh_tools.add_distance_threshold`).
 
     Returns
     -------
@@ -295,11 +301,15 @@ def helix_mesh(
         raise ValueError(f"shift: must be in [0, 1) (fraction of a pitch), got {shift}")
     if shift:
         params["shift"] = float(shift)
+    if not interior_growth >= 0:
+        raise ValueError(f"interior_growth: must be >= 0, got {interior_growth}")
+    if interior_growth:
+        params["interior_growth"] = float(interior_growth)  # absent at 0: the cache keys stay
 
     built = {}
 
     def build(tmp: Path) -> dict:
-        st = _build(tmp, alpha, rh, lx, rf, L, hb, hf, g, phase=-2 * math.pi * shift)
+        st = _build(tmp, alpha, rh, lx, rf, L, hb, hf, g, phase=-2 * math.pi * shift, interior_growth=interior_growth)
         built["mesh"] = load_msh(tmp)
         st.update(mesh_stats(built["mesh"]))
         return st

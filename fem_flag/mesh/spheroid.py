@@ -132,7 +132,7 @@ def _bounds(lx: float, ly: float, lz: float, outer: str) -> tuple:
     return ((-lx / 2, lx / 2), (-ly / 2, ly / 2), (-lz / 2, lz / 2))
 
 
-def _build(tmp: Path, b, a, lx, ly, lz, outer, periodic, h_body, h_far, growth) -> dict:
+def _build(tmp: Path, b, a, lx, ly, lz, outer, periodic, h_body, h_far, growth, interior_growth=0.0) -> dict:
     t0 = time.perf_counter()
     bounds = _bounds(lx, ly, lz, outer)
     with gmsh_session("spheroid") as gmsh:
@@ -192,7 +192,8 @@ def _build(tmp: Path, b, a, lx, ly, lz, outer, periodic, h_body, h_far, growth) 
 
         set_common_mesh_options(gmsh)
         add_distance_threshold(
-            gmsh, h_body=h_body, h_far=h_far, growth=growth, distance_field=_distance_field(gmsh, b, a)
+            gmsh, h_body=h_body, h_far=h_far, growth=growth, distance_field=_distance_field(gmsh, b, a),
+            interior_growth=interior_growth, interior_depth=min(a, b),
         )
         generate_and_optimize(gmsh)
         if periodic:
@@ -214,6 +215,7 @@ def spheroid_mesh(
     growth: float = 0.5,
     cache_dir: Path | None = None,
     refresh: bool = False,
+    interior_growth: float = 0.0,
 ) -> BodyMesh:
     """Tetrahedral mesh of a spheroid in a box or coaxial tube.
 
@@ -241,6 +243,9 @@ def spheroid_mesh(
         Mesh cache directory (see :func:`.cache.default_cache_dir`).
     refresh : bool
         Rebuild even if cached.
+    interior_growth : float
+        Size increase per unit depth inside the body (dimensionless, ≥ 0; 0: ``h_body``
+        throughout; :func:`.gmsh_tools.add_distance_threshold`).
 
     Returns
     -------
@@ -266,10 +271,14 @@ def spheroid_mesh(
         "h_far": hf,
         "growth": g,
     }
+    if not interior_growth >= 0:
+        raise ValueError(f"interior_growth: must be >= 0, got {interior_growth}")
+    if interior_growth:
+        params["interior_growth"] = float(interior_growth)  # absent at 0: the cache keys stay
     built = {}
 
     def build(tmp: Path) -> dict:
-        st = _build(tmp, b, a, lx, ly, lz, outer, periodic, hb, hf, g)
+        st = _build(tmp, b, a, lx, ly, lz, outer, periodic, hb, hf, g, interior_growth)
         built["mesh"] = load_msh(tmp)
         st.update(mesh_stats(built["mesh"]))
         return st
