@@ -126,6 +126,42 @@ def test_log_conformation_arguments():
         OldroydBSolver(couette_mesh(2), eta_s=1, eta_p=1, lam=0, log_conformation=True)
     with pytest.raises(ValueError, match="order=1"):
         OldroydBSolver(couette_mesh(2), eta_s=1, eta_p=1, lam=1, order=2, log_conformation=True)
+    with pytest.raises(ValueError, match="log_splitting must be one of"):
+        OldroydBSolver(couette_mesh(2), eta_s=1, eta_p=1, lam=1, log_conformation=True, log_splitting="marchuk")
+    with pytest.raises(ValueError, match="needs log_conformation=True"):
+        OldroydBSolver(couette_mesh(2), eta_s=1, eta_p=1, lam=1, log_splitting="strang")
+
+
+def _cavity_log(dt, splitting, n=8, t_end=1.0):
+    """Log form in the unit square (no-slip walls) driven from rest by the body force
+    20 (sin²πx sin 2πy, −sin 2πx sin²πy): a vortex that carries the stress around, so that
+    advection and the local step do not commute and the splitting error is seen (max |ψ| ≈ 2.1,
+    min eig c ≈ 0.30 at t = 1)."""
+    m = MeshTri.init_tensor(np.linspace(0, 1, n + 1), np.linspace(0, 1, n + 1))
+    m = m.with_boundaries({"walls": lambda x: np.isclose(x[0] * (1 - x[0]) * x[1] * (1 - x[1]), 0)})
+    force = lambda x: 20.0 * np.array([np.sin(np.pi * x[0]) ** 2 * np.sin(2 * np.pi * x[1]),
+                                       -np.sin(2 * np.pi * x[0]) * np.sin(np.pi * x[1]) ** 2])
+    s = OldroydBSolver(m, eta_s=0.5, eta_p=0.5, lam=1.0, log_conformation=True, dirichlet={"walls": [0, 0]},
+                       body_force=force, log_splitting=splitting)
+    s.run(t_end, dt, monitor_every=1000)
+    return s.psi_r
+
+
+def test_log_conformation_strang_is_second_order_in_time():
+    # Both splittings converge to the same semi-discrete limit (the Strang step projects its
+    # local steps with the SUPG weight the Lie step's advection solve uses), so one Strang run
+    # at dt = 1/400 is the reference for both.  Measured (max |ψ − ψ_ref| at t = 1):
+    #   Lie    dt 0.05, 0.025, 0.0125: 0.151, 0.0761, 0.0388 (orders 0.99, 0.97)
+    #   Strang                          6.5e-3, 1.6e-3, 4.1e-4 (orders 2.06, 1.94)
+    # The reference's own error (≈ 4.1e-4·(0.0025/0.0125)² = 1.6e-5) is 1 % of Strang's error at
+    # dt = 0.025, so it shifts the observed order by < 0.02; the bounds (≥ 1.8 for Strang, 1 ± 0.2
+    # for Lie) leave room for the pre-asymptotic 0.06 seen between these step pairs.
+    ref = _cavity_log(1 / 400, "strang")
+    err = {sp: [np.abs(_cavity_log(dt, sp) - ref).max() for dt in (0.05, 0.025)] for sp in ("lie", "strang")}
+    order = {sp: np.log2(e[0] / e[1]) for sp, e in err.items()}
+    assert order["strang"] >= 1.8 and abs(order["lie"] - 1) < 0.2, (order, err)
+    # and it wins at equal dt: measured 0.0016 against 0.076 at dt = 0.025 (a factor 48)
+    assert err["strang"][1] < err["lie"][1] / 10, err
 
 
 # --------------------------------------------------------------------------- limits

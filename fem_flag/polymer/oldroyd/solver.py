@@ -23,7 +23,7 @@ from fem_flag.fem.periodic import periodic_projection
 from fem_flag.fem.solvers import _Factor
 from fem_flag.fem.stokes import assemble_blocks, taylor_hood_elements
 
-from .log_form import LogStep
+from .log_form import SPLITTINGS, LogStep
 from .momentum import MomentumSystem, load_vector, momentum_load
 from .monitor import Monitor, ViscoelasticBreakdown
 from .schemes import combine, compute_coefficients
@@ -41,12 +41,16 @@ INTORDER = 4
 
 
 def _check_parameters(eta_s: float, eta_p: float, lam: float, log_conformation: bool, order: int,
-                      stress_degree: int, natural_bc: str, stress_solver: str) -> None:
+                      stress_degree: int, natural_bc: str, stress_solver: str, log_splitting: str = "lie") -> None:
     """Reject inconsistent constructor arguments of :class:`OldroydBSolver` (ValueError)."""
     if log_conformation and (lam <= 0 or eta_p <= 0):
         raise ValueError("log_conformation needs lam > 0 and eta_p > 0 (the conformation is I otherwise)")
     if log_conformation and order != 1:
-        raise ValueError("log_conformation is first order in time (Lie splitting): use order=1")
+        raise ValueError("log_conformation: the time order is set by log_splitting ('lie' or 'strang'); use order=1")
+    if log_splitting not in SPLITTINGS:
+        raise ValueError(f"log_splitting must be one of {', '.join(map(repr, SPLITTINGS))}, got {log_splitting!r}")
+    if log_splitting != "lie" and not log_conformation:
+        raise ValueError(f"log_splitting={log_splitting!r} needs log_conformation=True")
     if eta_s < 0 or eta_p < 0 or lam < 0:
         raise ValueError(f"eta_s, eta_p, lam must be >= 0, got {eta_s}, {eta_p}, {lam}")
     if order not in (1, 2):
@@ -91,7 +95,11 @@ class OldroydBSolver:
     log_conformation : bool
         Carry ψ = log c instead of τ (Fattal & Kupferman 2004; scheme in the
         module docstring): c = exp ψ is positive definite by construction.
-        Needs lam > 0, eta_p > 0 and order = 1.
+        Needs lam > 0, eta_p > 0 and order = 1 (the log form's order is ``log_splitting``'s).
+    log_splitting : 'lie' or 'strang'
+        Log form only: 'lie' (default) is the first-order Lie step; 'strang' the second-order
+        Strang step (half local, Crank–Nicolson advection, half local, velocity and G
+        extrapolated; module docstring).
     alpha : float, optional
         DEVSS-G parameter (default η_p).
     order : 1 or 2
@@ -161,8 +169,10 @@ class OldroydBSolver:
         advection_drift=None,
         force_free_boundaries=None,
         force_free_axis: int = 0,
+        log_splitting: str = "lie",
     ):
-        _check_parameters(eta_s, eta_p, lam, log_conformation, order, stress_degree, natural_bc, stress_solver)
+        _check_parameters(eta_s, eta_p, lam, log_conformation, order, stress_degree, natural_bc, stress_solver,
+                          log_splitting)
         t0 = time.perf_counter()
         self.mesh = mesh
         self.dim = dim = mesh.dim()
@@ -175,6 +185,7 @@ class OldroydBSolver:
             raise ValueError("eta_s + alpha must be > 0")
         self.order, self.supg, self.period = order, bool(supg), period
         self.log_conformation = bool(log_conformation)
+        self.log_splitting = log_splitting
         self.breakdown_eigenvalue = float(breakdown_eigenvalue)
         self.comps = stress_components(dim)
         self.ncomp = len(self.comps)
@@ -197,6 +208,8 @@ class OldroydBSolver:
                                   stress_source=stress_source, xq=xq)
         self._log_step = LogStep(self._space, self._linear, self.lam, self.eta_p, self.timings)
         self._initial_state()
+        if self.log_splitting == "strang":
+            self._consistent_start()
         self.timings["setup"] = time.perf_counter() - t0
         logger.info(
             "Oldroyd-B (%d-D): %d cells, %d velocity, %d pressure, %d×%d stress unknowns; setup %.2f s",
@@ -311,11 +324,31 @@ class OldroydBSolver:
         self._tau_prev = None
         self._u_prev = None
         self._G_prev = None
+        self._dt_prev = None  # the last step (Strang log form: its extrapolation weights)
         self.psi_r = np.zeros((self.ncomp, self.ns)) if self.log_conformation else None
         self.monitor = Monitor()
         self.G_r = np.zeros((self.dim, self.dim, self.ns))
         self._solve_momentum(self.tau_r, self.G_r)
         self.G_r = self._project_gradient(self.u_r)
+
+    def _consistent_start(self, rtol: float = 1e-13, max_iter: int = 500) -> None:
+        """Iterate u⁰ = momentum(τ = 0, G⁰), G⁰ = Π∇u⁰ to its fixed point (the Strang log form).
+
+        :meth:`_initial_state` solves the first momentum problem with G = 0, which is the
+        DEVSS-G flow only when the flow does not depend on the viscosity (driven by boundary or
+        body velocities alone); a body force then gives a velocity too small by η_s/(η_s + α),
+        and the steps that relax it cost a second-order scheme an O(dt) error (measured on a
+        body-force-driven cavity: observed order 1.0 instead of 2).  Each iteration contracts
+        the error by α/(η_s + α) < 1; a velocity-driven flow is at the fixed point after one.
+        """
+        for k in range(1, max_iter + 1):
+            u0 = self.u_r.copy()
+            self._solve_momentum(self.tau_r, self.G_r)
+            self.G_r = self._project_gradient(self.u_r)
+            change = np.abs(self.u_r - u0).max() / max(np.abs(self.u_r).max(), 1e-300)
+            if change < rtol:
+                return
+        logger.warning("consistent start: velocity change %.2e after %d iterations", change, max_iter)
 
     # ---------------------------------------------------------------- counters
     @property
@@ -460,10 +493,31 @@ class OldroydBSolver:
         self.steps += 1
 
     def _step_log(self, dt: float) -> None:
-        """One Lie-split log-conformation step (:mod:`.log_form`), then momentum and G."""
+        """One split log-conformation step (:mod:`.log_form`), then momentum and G."""
+        if self.log_splitting == "strang":
+            return self._step_strang(dt)
         tau_new, psi_new = self._log_step(self.psi_r, self.u_r, dt, self.time + dt)
         self._advance_momentum(tau_new, self.G_r, dt)
         self.G_r = self._project_gradient(self.u_r)  # (no BDF2 history: the log form is first order)
+        self.tau_r, self.psi_r = tau_new, psi_new
+        self.time += dt
+        self.steps += 1
+
+    def _step_strang(self, dt: float) -> None:
+        """One Strang log-conformation step with u* = uⁿ + (uⁿ − uⁿ⁻¹)·dt/(2 dt_prev) at t_{n+1/2},
+        then momentum with G* = Gⁿ + (Gⁿ − Gⁿ⁻¹)·dt/dt_prev (the linear extrapolation to t_{n+1} of the
+        stress form's BDF2, for steps of any size) and the projection G of ∇uⁿ⁺¹.  The first step
+        (no uⁿ⁻¹) uses uⁿ and Gⁿ: one O(dt²) local error, which keeps the global error O(dt²)."""
+        if self._u_prev is None:
+            u_s, G_s = self.u_r, self.G_r
+        else:
+            r = dt / self._dt_prev
+            u_s = self.u_r + (0.5 * r) * (self.u_r - self._u_prev)
+            G_s = self.G_r + r * (self.G_r - self._G_prev)
+        tau_new, psi_new = self._log_step.strang(self.psi_r, u_s, dt, self.time + dt)
+        state = self._advance_momentum(tau_new, G_s, dt)
+        self._u_prev, self._G_prev, self._dt_prev = state[1], state[3], dt
+        self.G_r = self._project_gradient(self.u_r)
         self.tau_r, self.psi_r = tau_new, psi_new
         self.time += dt
         self.steps += 1

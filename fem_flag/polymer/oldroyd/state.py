@@ -10,7 +10,8 @@ the restored solver continues exactly like the uninterrupted one:
 - the momentum state ``x`` (velocity and pressure unknowns, u_r and p_r are views of it),
   its right-hand side ``b_full`` (boundary reactions are ``S x − b``) and the force-free
   ``free_velocity`` (ω/k) when there is one;
-- the BDF2 history ``tau_prev``, ``u_prev``, ``G_prev`` (stress form after its first step);
+- the BDF2 history ``tau_prev``, ``u_prev``, ``G_prev`` (stress form after its first step;
+  the Strang log form keeps ``u_prev``, ``G_prev`` and the last step ``dt_prev``, 1/ω);
 - the monitor's ``monitor_t`` and ``monitor_min_eig``;
 - the stress linear solver's counters and the operator its lagged LU was factored from
   (:meth:`~.stress_form.StressLinearSolver.state`), re-factored on restore: the stress
@@ -65,6 +66,8 @@ def solver_state(sol) -> dict:
         value = getattr(sol, attr)
         if value is not None:
             st[key] = value.copy()
+    if getattr(sol, "_dt_prev", None) is not None:
+        st["dt_prev"] = float(sol._dt_prev)
     st.update(sol._linear.state())
     return st
 
@@ -105,6 +108,7 @@ def restore_solver(sol, state: dict) -> None:
     shapes = {"tau_prev": (nc, ns), "u_prev": (dim, nu), "G_prev": (dim, dim, ns)}
     for key, attr in _HISTORY:
         setattr(sol, attr, _array(state, key, shapes[key]) if key in state else None)
+    sol._dt_prev = float(state["dt_prev"]) if "dt_prev" in state else None
     sol.monitor = Monitor(t=[float(v) for v in np.asarray(state["monitor_t"]).ravel()],
                           min_eig=[float(v) for v in np.asarray(state["monitor_min_eig"]).ravel()])
     sol._linear.restore(state)
