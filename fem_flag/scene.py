@@ -40,6 +40,8 @@ Stable keys (more may be added, unknown keys are errors)::
     De = 1.0                           # λ_H ω          (dumbbell models)
     Gd = 0.55                          # sqrt(<Q²>_0) k
     gamma = 0.05                       # η_p / η_s
+    log_conformation = false           # Oldroyd-B: carry log c instead of τ
+    log_splitting = "lie" | "strang"   # its step: first- or second-order splitting
     b = 40.0                           # FENE only, > 3
     dumbbells = 10000
     seed = 0
@@ -188,7 +190,7 @@ PENALTY_MIN = 1e-12
 
 #: Scene keys added after sweeps' run directories were keyed by :meth:`Scene.hash`, with their
 #: defaults: left out of the hash at the default (a scene that does not set them hashes as before).
-LATER_KEYS = {("flow", "grad_div"): 0.0}
+LATER_KEYS = {("flow", "grad_div"): 0.0, ("polymer", "log_splitting"): "lie"}
 
 
 class FlowSpec(_Strict):
@@ -253,6 +255,8 @@ class PolymerSpec(_Strict):
     checkpoint_every: Int | None = None
     # Oldroyd-B only: carry log c (Fattal–Kupferman) instead of τ (fem_flag.polymer.oldroyd)
     log_conformation: bool = False
+    # log form only: "lie" (first order) or "strang" (second order) splitting of its step
+    log_splitting: Literal["lie", "strang"] = "lie"
 
     @model_validator(mode="after")
     def _check(self):
@@ -261,6 +265,8 @@ class PolymerSpec(_Strict):
             # fem_flag.auto picks the model; the keys of every candidate are allowed, checked by its rules
             if self.De is None:
                 raise ValueError("polymer.De is required for polymer.model = 'auto' (it decides between the models)")
+            if "log_splitting" in set_keys:
+                raise ValueError("polymer.log_splitting applies to model = 'oldroyd-b' only (auto picks the form)")
             _check_rules("polymer", {k: getattr(self, k) for k in (
                 "De", "Gd", "gamma", "b", "dumbbells", "seed", "region_radius", "iterations", "checkpoint_every")
                 if getattr(self, k) is not None})
@@ -270,14 +276,18 @@ class PolymerSpec(_Strict):
         if self.model == "oldroyd-b":
             if self.De is None:
                 raise ValueError("polymer.De is required for polymer.model = 'oldroyd-b'")
-            extra = set_keys - {"De", "gamma", "log_conformation", "checkpoint_every"}
+            extra = set_keys - {"De", "gamma", "log_conformation", "log_splitting", "checkpoint_every"}
             if extra:
                 raise ValueError(f"polymer.{sorted(extra)[0]}: not a parameter of the Oldroyd-B continuum "
-                                 "(it takes De, gamma, log_conformation and checkpoint_every)")
+                                 "(it takes De, gamma, log_conformation, log_splitting and checkpoint_every)")
+            if self.log_splitting != "lie" and not self.log_conformation:
+                raise ValueError(f"polymer.log_splitting = {self.log_splitting!r} needs polymer.log_conformation = true "
+                                 "(the stress form's order is fixed: BDF2)")
             _check_rules("polymer", {"De": self.De, "gamma": self.gamma})
             return self
-        if "log_conformation" in set_keys:
-            raise ValueError("polymer.log_conformation applies to model = 'oldroyd-b' only")
+        for key in ("log_conformation", "log_splitting"):
+            if key in set_keys:
+                raise ValueError(f"polymer.{key} applies to model = 'oldroyd-b' only")
         if self.model == "none":
             if set_keys:
                 raise ValueError(f"polymer.{sorted(set_keys)[0]} given but polymer.model = 'none': a Newtonian scene builds no polymer")

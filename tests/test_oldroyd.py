@@ -448,3 +448,19 @@ def test_log_conformation_kernel_matches_the_dense_formula():
     out, wmm = np.empty_like(z), np.empty((4, 2))
     local_step(z, np.zeros((4, 3, 3)), 0.1, 1.0, out, wmm)
     assert np.abs(out).max() < 1e-15
+
+
+def test_log_conformation_strang_restores_exactly():
+    # the Strang step reads uⁿ⁻¹, Gⁿ⁻¹ and the last step size: a solver restored from state()
+    # continues bit-identically (the last step shortened, so that the step ratio enters)
+    m = MeshTri.init_tensor(np.linspace(0, 1, 5), np.linspace(0, 1, 5))
+    m = m.with_boundaries({"walls": lambda x: np.isclose(x[0] * (1 - x[0]) * x[1] * (1 - x[1]), 0)})
+    kw = dict(eta_s=0.5, eta_p=0.5, lam=1.0, log_conformation=True, log_splitting="strang",
+              dirichlet={"walls": [0, 0]}, body_force=lambda x: np.array([5 * np.sin(np.pi * x[1]), 0 * x[0]]))
+    a = OldroydBSolver(m, **kw)
+    a.run(0.3, 0.1)
+    b = OldroydBSolver(m, **kw)
+    b.restore(a.state())
+    for s in (a, b):
+        s.run(0.55, 0.1)
+    assert np.array_equal(a.psi_r, b.psi_r) and np.array_equal(a.u, b.u) and a.time == b.time

@@ -72,10 +72,27 @@ def test_later_keys_at_their_defaults_keep_the_hash():
     assert a.with_updates(flow={"grad_div": 3.0}).hash() != a.hash()
     d = a.to_dict()
     del d["flow"]["grad_div"]  # the dump before the key existed
+    del d["polymer"]["log_splitting"]  # (and before polymer.log_splitting, added later still)
     import hashlib
     import json
 
     assert hashlib.sha256(json.dumps(d, sort_keys=True).encode()).hexdigest()[:16] == a.hash()
+
+
+def test_log_splitting_at_its_default_keeps_the_hash():
+    # polymer.log_splitting came after run directories were keyed: "lie" (the default, set or not)
+    # hashes as the scene did before the key existed; "strang" is a different scene
+    import hashlib
+    import json
+
+    a = scene_from_dict({"geometry": HELIX, "polymer": {"model": "oldroyd-b", "De": 1.0, "log_conformation": True},
+                         "time": {"dt": 0.1, "t_end": 1.0}})
+    d = a.to_dict()
+    del d["flow"]["grad_div"], d["polymer"]["log_splitting"]  # the dump before both keys existed
+    assert hashlib.sha256(json.dumps(d, sort_keys=True).encode()).hexdigest()[:16] == a.hash()
+    assert a.with_updates(polymer={"log_splitting": "lie"}).hash() == a.hash()
+    b = a.with_updates(polymer={"log_splitting": "strang"})
+    assert b.polymer.log_splitting == "strang" and b.hash() != a.hash()
 
 
 def test_unknown_scene_name():
@@ -122,6 +139,15 @@ POLY_BAD = [
       "polymer": {"model": "oldroyd-b", "De": 1.0}, "time": {"dt": 0.1, "t_end": 1.0}}, "motion = 'rotation'"),
     ({"geometry": HELIX, "polymer": {"model": "hookean", "De": 1.0, "Gd": 0.5, "log_conformation": True}},
      "oldroyd-b' only"),
+    ({"geometry": HELIX, "polymer": {"model": "hookean", "De": 1.0, "Gd": 0.5, "log_splitting": "strang"}},
+     "polymer.log_splitting applies to model = 'oldroyd-b' only"),
+    ({"geometry": HELIX, "polymer": {"model": "auto", "De": 1.0, "log_splitting": "strang"}},
+     "polymer.log_splitting applies to model = 'oldroyd-b' only"),
+    ({"geometry": HELIX, "polymer": {"model": "oldroyd-b", "De": 1.0, "log_conformation": True,
+                                     "log_splitting": "marchuk"}, "time": {"dt": 0.1, "t_end": 1.0}},
+     "polymer.log_splitting = 'marchuk': input should be 'lie' or 'strang'"),
+    ({"geometry": HELIX, "polymer": {"model": "oldroyd-b", "De": 1.0, "log_splitting": "strang"},
+      "time": {"dt": 0.1, "t_end": 1.0}}, "needs polymer.log_conformation = true"),
     ({"geometry": {"kind": "sheet"}, "polymer": {"model": "hookean", "De": 1.0, "Gd": 0.5}}, "needs [time]"),
     ({"geometry": {"kind": "sheet"}, "flow": {"lateral_boundary": "no-slip"}}, "only flow.penalty"),
     ({"geometry": {"kind": "sheet", "half_height": 0.5}}, "geometry.half_height"),

@@ -203,6 +203,7 @@ def rotating_oldroyd(case: Case, scene, bm, timings: dict, helix: bool) -> Oldro
         bm.mesh, eta_s=1.0, eta_p=ps.gamma, lam=ps.De, body_cells=bm.mesh.subdomains["body"],
         body_velocity=lambda x: np.array([0.0 * x[0], -x[2], x[1]]), penalty=scene.flow.penalty,
         period=bm.period, order=1 if ps.log_conformation else 2, log_conformation=ps.log_conformation,
+        log_splitting=ps.log_splitting,
         advection_drift=[math.cos(scene.geometry.phi), 0.0, 0.0] if helix else None,
     )
     timings["oldroyd_setup"] = time.perf_counter() - t0

@@ -43,14 +43,15 @@ class SheetBodyMesh:
     stats: dict
 
 
-def sheet_solver(scene, mesh, *, eta_p: float = 0.0, lam: float = 0.0, log_conformation: bool = False):
+def sheet_solver(scene, mesh, *, eta_p: float = 0.0, lam: float = 0.0, log_conformation: bool = False,
+                 log_splitting: str = "lie"):
     """The force-free swimming sheet on ``mesh`` (:func:`fem_flag.mesh.sheet.sheet_mesh`); module doc."""
     b = scene.geometry.amplitude
     return OldroydBSolver(
         mesh, eta_s=1.0, eta_p=eta_p, lam=lam, body_cells="body", penalty=scene.flow.penalty,
         body_velocity=lambda x: np.array([-1.0 + 0.0 * x[0], -b * np.cos(x[0])]),
         period=scene.geometry.period, dirichlet={"walls": [-1.0, 0.0]}, force_free_boundaries=["walls"],
-        order=1 if log_conformation else 2, log_conformation=log_conformation,
+        order=1 if log_conformation else 2, log_conformation=log_conformation, log_splitting=log_splitting,
     )
 
 
@@ -92,7 +93,8 @@ class SheetCase(Case):
         ps = scene.polymer
         _, obs = self._newtonian(scene, bm, timings)
         t0 = time.perf_counter()
-        sol = sheet_solver(scene, bm.mesh, eta_p=ps.gamma, lam=ps.De, log_conformation=ps.log_conformation)
+        sol = sheet_solver(scene, bm.mesh, eta_p=ps.gamma, lam=ps.De, log_conformation=ps.log_conformation,
+                           log_splitting=ps.log_splitting)
         timings["oldroyd_setup"] = time.perf_counter() - t0
         return OldroydPlan(newtonian=obs, solver=sol, observe=lambda s: {"U": float(s.free_velocity)},
                            ratios={"U": ("U_N", "U_over_U_N")}, report=("U", "U_over_U_N"),

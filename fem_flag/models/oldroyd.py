@@ -1,8 +1,8 @@
 """The Oldroyd-B continuum (``polymer.model = 'oldroyd-b'``) on any case that offers it.
 
 η_s = 1, η_p = γ, λ = De (time unit 1/ω), from rest at t = 0, stress form (BDF2) or, with
-``polymer.log_conformation``, the first-order log-conformation form
-(:mod:`fem_flag.polymer.oldroyd`).  Every step records the case's observables and the minimum
+``polymer.log_conformation``, the log-conformation form, first order (``polymer.log_splitting =
+'lie'``, the default) or second order ('strang') in dt (:mod:`fem_flag.polymer.oldroyd`).  Every step records the case's observables and the minimum
 conformation eigenvalue; the quasi-steady means over the second half of the run
 (:func:`fem_flag.stats.quasi_steady`) become the observables, with the ratios to the Newtonian
 reference of the same mesh.  Loss of positive definiteness (or a diverging log) stops the run
@@ -36,9 +36,11 @@ def oldroyd_meta(scene, case) -> dict:
     """What a checkpoint must share with the run that continues it: the model, the case and the
     polymer and time-step parameters (not ``t_end``, which a continued run may extend)."""
     ps = scene.polymer
-    return {"model": OldroydModel.name, "case": case.kind,
-            "params": {"De": float(ps.De), "gamma": float(ps.gamma), "log_conformation": bool(ps.log_conformation),
-                       "dt": float(scene.time.dt)}}
+    params = {"De": float(ps.De), "gamma": float(ps.gamma), "log_conformation": bool(ps.log_conformation),
+              "dt": float(scene.time.dt)}
+    if ps.log_splitting != "lie":  # recorded only off its default: earlier checkpoints' meta still matches
+        params["log_splitting"] = ps.log_splitting
+    return {"model": OldroydModel.name, "case": case.kind, "params": params}
 
 
 class OldroydStepper:
@@ -193,6 +195,7 @@ class OldroydModel:
         obs["min_conformation_eigenvalue"] = float(series["min_eigenvalue"].min())
         fields = {"u": sol.u, "p": sol.p, **stress_fields(sol, ps.gamma, ps.De)}
         polymer = {"model": "oldroyd-b", "De": ps.De, "gamma": ps.gamma, "log_conformation": ps.log_conformation,
+                   **({"log_splitting": ps.log_splitting} if ps.log_splitting != "lie" else {}),
                    "quasi_steady": qs,
                    "solver": {"steps": sol.steps, "stress_factorizations": sol.stress_factorizations,
                               "gmres_iterations": sol.gmres_iterations, "timings": dict(sol.timings)}}
