@@ -7,6 +7,7 @@ Richardson estimate of the dt → 0 limit gives the error left at each dt.
 
     python studies/oldroyd_timestep.py                                   # log form, default mesh, De 1
     python studies/oldroyd_timestep.py --form stress --mesh coarse --de 0.5
+    python studies/oldroyd_timestep.py --splitting strang                # log form, Strang step
 
 Default: the log-conformation form (first order, Lie splitting) on the default helix mesh at De = 1
 (where the stress form breaks), dt = 0.1, 0.05, 0.025 to t = 4 (quasi-steady: N/N0 changes by
@@ -40,7 +41,8 @@ import numpy as np
 from fem_flag import load_scene, run
 from fem_flag.studies import literate
 
-form = "log"  # "log": log-conformation form (first order); "stress": stress form (BDF2)
+form = "log"  # "log": log-conformation form; "stress": stress form (BDF2)
+splitting = "lie"  # log form's step: "lie" (first order) or "strang" (second order)
 mesh = "default"  # "default": the helix-newtonian scene's mesh; "coarse": r_f 0.2, box 6, h_body 0.1
 de = 1.0  # Deborah number De = λω [-]
 gamma = 0.05  # polymer viscosity ratio γ = η_p/η_s [-]
@@ -49,7 +51,7 @@ t_end = 4.0  # end of each run from rest [1/ω]
 cache_dir = None  # mesh cache directory; None: the package default
 full = True  # the settings the checks were written for (they also hold at SMALL, measured there)
 
-PARAMETERS = ("form", "mesh", "de", "gamma", "dt", "t_end", "cache_dir", "full")
+PARAMETERS = ("form", "splitting", "mesh", "de", "gamma", "dt", "t_end", "cache_dir", "full")
 # small settings for a quick run (tests): coarse mesh, dt 0.2/0.1/0.05 to t = 1 (measured there: orders
 # 0.89 (N) and 0.84 (U), errors at the finest dt 6e-4 and 4e-4, so every check still applies)
 SMALL = {"mesh": "coarse", "dt": 0.2, "t_end": 1.0, "full": False}
@@ -64,7 +66,7 @@ def settings(**overrides) -> SimpleNamespace:
 # %% [markdown]
 # ## Problem
 # The rotating helix in Oldroyd-B fluid from rest: N/N0 and U/U0 at t_end for three time steps.
-# Reference: the scheme's order (1 for the log form's Lie splitting, 2 for BDF2) and the
+# Reference: the scheme's order (1 for the log form's Lie splitting, 2 for its Strang splitting and BDF2) and the
 # Richardson limit dt → 0, whose distance from the finest run must be below the BD error bars.
 
 # %%
@@ -73,8 +75,8 @@ def scene(p: SimpleNamespace, step: float):
     if p.mesh == "coarse":
         sc = sc.with_updates(geometry={"filament_radius": 0.2, "lateral_size": 6.0},
                              mesh={"h_body": 0.1, "h_far": 1.0})
-    return sc.with_updates(polymer={"model": "oldroyd-b", "De": p.de, "gamma": p.gamma,
-                                    "log_conformation": p.form == "log"},
+    log = {"log_conformation": True, "log_splitting": p.splitting} if p.form == "log" else {}
+    return sc.with_updates(polymer={"model": "oldroyd-b", "De": p.de, "gamma": p.gamma, **log},
                            time={"dt": step, "t_end": p.t_end})
 
 
@@ -119,7 +121,7 @@ def run_study(p: SimpleNamespace) -> dict:
 
 # %%
 def checks(report: dict, p: SimpleNamespace) -> None:
-    expected = 1.0 if p.form == "log" else 2.0
+    expected = 1.0 if p.form == "log" and p.splitting == "lie" else 2.0
     for q in KEYS:
         assert abs(report[q]["observed_order"] - expected) < 0.5, (q, report[q]["observed_order"])
         assert report[q]["error"][2] < 1e-3, (q, report[q]["error"])
@@ -137,6 +139,7 @@ def main(**overrides) -> dict:
 def parse_args(argv=None) -> dict:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--form", choices=["log", "stress"], default=form)
+    ap.add_argument("--splitting", choices=["lie", "strang"], default=splitting)
     ap.add_argument("--mesh", choices=["default", "coarse"], default=mesh)
     ap.add_argument("--de", type=float, default=de)
     ap.add_argument("--gamma", type=float, default=gamma)

@@ -89,6 +89,21 @@ use a dt that has been shown small enough (time-step study) rather than the
 large pseudo-time steps :meth:`steady` takes by default.  A ψ eigenvalue
 beyond ``LOG_EIG_MAX`` stops the run ('log-conformation diverged').
 
+``log_splitting='strang'`` takes a second-order step instead (Strang)::
+
+    u*  = uⁿ + (uⁿ − uⁿ⁻¹)/2,  G* = 2Gⁿ − Gⁿ⁻¹     (extrapolated to t_{n+1/2} and t_{n+1})
+    1. half local step dt/2 with ∇u* (the same kernel), SUPG-weighted projection Π onto P1
+    2. Crank–Nicolson advection (ψ** − ψ*)/dt + u*·∇(ψ** + ψ*)/2 = 0, SUPG
+    3. half local step dt/2 with ∇u*, projected by Π;  τⁿ⁺¹ from ψⁿ⁺¹
+    4. momentum with −∇·τⁿ⁺¹ and αG*, Gⁿ⁺¹ = Π∇uⁿ⁺¹.
+
+Π is the weighting the Lie step's advection solve gives log c*, so both splittings
+converge to the same dt → 0 limit.  The first step uses uⁿ, Gⁿ; the initial
+velocity is made DEVSS-G-consistent first (G⁰ = Π∇u⁰ iterated, see
+``_consistent_start``), otherwise a body-force-driven start costs an O(dt) error.
+The steady state then carries an O(dt²) splitting error instead of O(dt).
+Crank–Nicolson does not damp the shortest waves as backward Euler does.
+
 Breakdown
 ---------
 At every monitor step the minimum eigenvalue of the conformation
@@ -102,7 +117,7 @@ Modules
 -------
 ``solver``       :class:`OldroydBSolver`: set-up, stepping, fields, observables.
 ``stress_form``  DEVSS-G/SUPG assembly of the τ equation and its linear solve.
-``log_form``     the log-conformation Lie step.
+``log_form``     the log-conformation Lie and Strang steps.
 ``momentum``     the factored Taylor–Hood saddle system (:mod:`fem_flag.fem.stokes`).
 ``schemes``      BDF1/BDF2 coefficients as data.
 ``tensors``      symmetric-tensor component storage.

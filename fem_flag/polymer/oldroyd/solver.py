@@ -498,7 +498,7 @@ class OldroydBSolver:
             return self._step_strang(dt)
         tau_new, psi_new = self._log_step(self.psi_r, self.u_r, dt, self.time + dt)
         self._advance_momentum(tau_new, self.G_r, dt)
-        self.G_r = self._project_gradient(self.u_r)  # (no BDF2 history: the log form is first order)
+        self.G_r = self._project_gradient(self.u_r)  # (no history: the Lie step is first order)
         self.tau_r, self.psi_r = tau_new, psi_new
         self.time += dt
         self.steps += 1
