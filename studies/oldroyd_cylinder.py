@@ -24,7 +24,8 @@ of three steps (dt, dt/2, dt/4), and reports K(t = 10 λ)'s observed order in dt
 limit dt → 0 and the largest step within 0.1 % of that limit (error ∝ dt^p from the finest pair).
 Measured (h = 0.1, 3263 cells, Wi = 0.7, dt 0.04/0.02/0.01): Lie order 1.08, within 0.1 % for
 dt ≤ 0.011; Strang errors 7× smaller (5.9e-4, 3.1e-4, 1.6e-4) but order 0.94 (0.95 with 0.02/0.01/
-0.005), so its order check (2 ± 0.5) fails there: the cylinder does not show Strang's second order.
+0.005), so its order check (2 ± 0.5) fails there.  The order grows with refinement (K at t = 2,
+dt 0.02/0.01/0.005: 1.27 at h = 0.1, 1.92 at h = 0.05), as an O(dt·h^q) term would (not proven).
 
 From a test or a notebook: ``main(**SMALL)`` runs the same cells on one coarse level.
 """
