@@ -3,6 +3,7 @@
 
     python benchmarks/coupled_point.py [--old PATH] [--dumbbells 2e5] [--dt 0.02] [--t-end 20]
                                        [--threads 2] [--mesh default|coarse] [--no-twins]
+                                       [--interior-growth G]
 
 The point: default helix mesh (scene ``helix-newtonian``), Hookean dumbbells, De 1, Gd 0.55,
 γ 0.05, self-exclusion and (unless ``--no-twins``) the control-variate twins on, seed 1.  Each version runs the scene
@@ -29,7 +30,7 @@ WORKER = r"""
 import json, sys, time
 import numba
 N, dt, t_end, threads, mesh = float(sys.argv[1]), float(sys.argv[2]), float(sys.argv[3]), int(sys.argv[4]), sys.argv[5]
-twins = sys.argv[6] == "1"
+twins, g_in = sys.argv[6] == "1", float(sys.argv[7])
 numba.set_num_threads(threads)
 import numpy as np
 import fem_flag
@@ -45,6 +46,8 @@ if mesh == "coarse":
                              "time": {"dt": dt, "t_end": t_end}})
 else:
     scene = load_scene("helix-newtonian").with_updates(polymer=poly, time={"dt": dt, "t_end": t_end})
+    if g_in:  # mesh.interior_growth (absent from older checkouts: only pass it when set)
+        scene = scene.with_updates(mesh={"interior_growth": g_in})
 t0 = time.perf_counter()
 res = run(scene)
 wall = time.perf_counter() - t0
@@ -57,7 +60,7 @@ print("@@" + json.dumps({"fem_flag": fem_flag.__file__, "wall": wall,
 
 def run_worker(root: Path, a) -> dict:
     return checkout.run_worker(root, WORKER, str(a.dumbbells), str(a.dt), str(a.t_end), str(a.threads), a.mesh,
-                               "0" if a.no_twins else "1")
+                               "0" if a.no_twins else "1", str(a.interior_growth))
 
 
 def main():
@@ -69,6 +72,7 @@ def main():
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--mesh", choices=["default", "coarse"], default="default")
     ap.add_argument("--no-twins", action="store_true", help="without the control-variate twins (one load fewer)")
+    ap.add_argument("--interior-growth", type=float, default=0.0, help="mesh.interior_growth of the helix mesh (0: as today)")
     a = ap.parse_args()
     versions = {"new": ROOT} | ({"old": a.old.resolve()} if a.old else {})
     res = {}
@@ -77,7 +81,7 @@ def main():
         res[name] = run_worker(root, a)
         print(f"{name}: done in {time.perf_counter() - t0:.0f} s", file=sys.stderr, flush=True)
     print(f"\n{a.mesh} helix mesh, Hookean De 1, Gd 0.55, gamma 0.05, {a.dumbbells:.0e} dumbbells, dt {a.dt}, "
-          f"t_end {a.t_end}, twins {'off' if a.no_twins else 'on'}, {a.threads} threads")
+          f"t_end {a.t_end}, twins {'off' if a.no_twins else 'on'}, interior growth {a.interior_growth}, {a.threads} threads")
     for name, r in res.items():
         print(f"{name}: wall {r['wall']:.0f} s")
         for k, s in r["stats"].items():

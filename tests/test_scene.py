@@ -5,7 +5,7 @@ import sys
 
 import pytest
 
-from fem_flag.scene import SceneError, embedded_scenes, load_scene, scene_from_dict
+from fem_flag.scene import LATER_KEYS, SceneError, embedded_scenes, load_scene, scene_from_dict
 
 HELIX = {"kind": "helix"}
 SPHEROID = {"kind": "spheroid"}
@@ -72,8 +72,9 @@ def test_later_keys_at_their_defaults_keep_the_hash():
     assert a.with_updates(flow={"grad_div": 0.0}).hash() == a.hash()
     assert a.with_updates(flow={"grad_div": 3.0}).hash() != a.hash()
     d = a.to_dict()
-    for section, key in (("flow", "grad_div"), ("polymer", "log_splitting"), ("flow", "body"), ("mesh", "curved"),
-                         ("mesh", "interior_growth")):
+    assert set(LATER_KEYS) == {("flow", "grad_div"), ("polymer", "log_splitting"), ("flow", "body"),
+                               ("mesh", "curved"), ("mesh", "interior_growth")}
+    for section, key in LATER_KEYS:
         del d[section][key]  # the dump before the keys existed
     import hashlib
     import json
@@ -90,7 +91,8 @@ def test_log_splitting_at_its_default_keeps_the_hash():
     a = scene_from_dict({"geometry": HELIX, "polymer": {"model": "oldroyd-b", "De": 1.0, "log_conformation": True},
                          "time": {"dt": 0.1, "t_end": 1.0}})
     d = a.to_dict()
-    del d["flow"]["grad_div"], d["polymer"]["log_splitting"]  # the dump before both keys existed
+    for section, key in LATER_KEYS:  # the dump before the later keys existed
+        del d[section][key]
     assert hashlib.sha256(json.dumps(d, sort_keys=True).encode()).hexdigest()[:16] == a.hash()
     assert a.with_updates(polymer={"log_splitting": "lie"}).hash() == a.hash()
     b = a.with_updates(polymer={"log_splitting": "strang"})
