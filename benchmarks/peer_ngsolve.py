@@ -1,0 +1,290 @@
+"""Benchmark: time to accuracy of fem_flag's Newtonian core against NGSolve on this machine.
+
+The problem (lengths 1/k, η = 1, ω = 1) is the scene ``spheroid-rotation``: a prolate spheroid
+(x/b)² + (y² + z²)/a² ≤ 1, b = 1, a = 0.35, rotating about x (u = x̂ × x on its surface) in the
+box [−2, 2] × [−5, 5]², periodic in x, lateral faces natural for the Laplacian form
+∫∇u:∇v − ∫p div v (zero pseudo-traction, fem_flag's "zero-gradient"), Taylor–Hood P2/P1.  The
+output is the torque about x that the body exerts on the fluid (T ≈ 2.3 > 0).
+
+Methods, each a ladder of body mesh sizes h (every level in a fresh process):
+
+* fem_flag through its public API (``load_scene`` / ``run``, a fresh mesh cache per level so
+  "mesh" is real meshing): the default penalty body (``flow = {}``), the body removed with
+  u = u_B on its surface (``flow.body = "surface"``) and the same with an isoparametric P2 body
+  surface (``mesh.curved = true``).  A variant whose scene is refused (a fem_flag without the
+  key) is skipped with a one-line note.
+* NGSolve: netgen OCC geometry (box minus ellipsoid, x faces identified periodic, ``maxh`` on the
+  body face, coarse far away), the body removed and u = u_B imposed, curved elements of order 2
+  and 3, symmetric storage, a direct solver (PARDISO with METIS ordering when MKL is found).  Its
+  torque is the residual of the symmetric-stress form σ = −pI + ∇u + ∇uᵀ at the solution tested
+  with w = x̂ × x on the body's boundary DOFs (zero elsewhere): since the discrete equations hold
+  for every test function vanishing on the body, this depends on w's trace only (the surface
+  integral of σn, printed in the JSON, is less accurate).
+
+The converged value is not assumed: per method, Richardson extrapolation of its three finest
+levels with the observed order (printed).  Every level's error is against one reference (the
+extrapolation of the last NGSolve method, or ``--reference``).  Time to 0.2 % / 0.1 % is that of
+the coarsest level from which on every finer level of the method is within the bound, with and
+without meshing.  "total" is the in-process wall time of one level (meshing to torque, without
+interpreter start and imports).
+
+NGSolve is not a dependency of fem_flag and lives in its own environment, e.g.
+``python3 -m venv ngs-venv && ngs-venv/bin/pip install ngsolve mkl`` (mkl: PARDISO).  Run with
+fem_flag's interpreter::
+
+    python benchmarks/peer_ngsolve.py --ngsolve-python PATH [--threads 2] [--reference X] [--quick]
+                                      [--fem-root CHECKOUT] [--out FILE.json]
+
+``--quick``: two coarse levels of each method (a smoke test, under two minutes).  Markdown goes to
+stdout; ``--out`` writes the same rows as JSON.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from checkout import run_worker  # noqa: E402
+
+FEM_CHILD = r"""
+import json, sys, tempfile, time
+import fem_flag
+from fem_flag.scene import SceneError, load_scene
+from fem_flag.runner import run
+h, flow, mesh = float(sys.argv[1]), json.loads(sys.argv[2]), json.loads(sys.argv[3])
+try:
+    scene = load_scene("spheroid-rotation").with_updates(mesh={"h_body": h, **mesh}, flow=flow)
+except SceneError as e:
+    print("@@" + json.dumps({"fem_flag": fem_flag.__file__, "refused": str(e)})); sys.exit()
+t0 = time.perf_counter()
+with tempfile.TemporaryDirectory() as d:
+    res = run(scene, cache_dir=d)
+wall = time.perf_counter() - t0
+print("@@" + json.dumps({
+    "fem_flag": fem_flag.__file__, "torque": res.observables["torque"], "unknowns": res.problem.n_unknowns,
+    "cells": res.mesh_info["cells"], "timings": {**res.timings, "wall": wall},
+    "solver": res.solver_info.get("backend", res.solver_info.get("solver")),
+}))
+"""
+
+NGS_CHILD = r"""
+import json, sys, time
+h, curve, threads, far, grading, inverse = (float(sys.argv[1]), int(sys.argv[2]), int(sys.argv[3]),
+                                            float(sys.argv[4]), float(sys.argv[5]), sys.argv[6])
+import ngsolve
+from netgen.occ import Axes, Box, Ellipsoid, IdentificationType, OCCGeometry, Pnt, X, Y
+from ngsolve import (CF, BilinearForm, BoundaryFromVolumeCF, Grad, GridFunction, H1, Id, InnerProduct, Integrate,
+                     Mesh, Periodic, SetNumThreads, TaskManager, VectorH1, div, ds, dx, specialcf, y, z)
+from ngsolve.la import GetAvailableSolvers
+from pyngcore import Flags
+SetNumThreads(threads)
+if inverse == "auto":
+    inverse = next(s for s in ("pardiso", "umfpack", "sparsecholesky") if s in GetAvailableSolvers())
+t, T = {}, time.perf_counter()
+def lap(name):
+    global T
+    now = time.perf_counter(); t[name] = now - T; T = now
+with TaskManager():
+    box = Box(Pnt(-2, -5, -5), Pnt(2, 5, 5))
+    body = Ellipsoid(Axes(Pnt(0, 0, 0), n=X, h=Y), 1.0, 0.35)
+    body.faces.name = "body"
+    body.faces.maxh = h
+    box.faces.Min(X).Identify(box.faces.Max(X), "periodic", IdentificationType.PERIODIC)
+    mesh = Mesh(OCCGeometry(box - body).GenerateMesh(maxh=far, grading=grading))
+    lap("mesh")
+    mesh.Curve(curve)
+    lap("curve")
+    Xs = Periodic(VectorH1(mesh, order=2, dirichlet="body")) * Periodic(H1(mesh, order=1))
+    (u, p), (v, q) = Xs.TnT()
+    a = BilinearForm(Xs, symmetric=True)
+    a += (InnerProduct(Grad(u), Grad(v)) - div(u) * q - div(v) * p) * dx
+    a.Assemble()
+    uB = CF((0, -z, y))
+    gf = GridFunction(Xs)
+    gf.components[0].Set(uB, definedon=mesh.Boundaries("body"))
+    res = (-a.mat * gf.vec).Evaluate()
+    lap("assemble")
+    if inverse == "pardiso":
+        a.mat.inverse_flags = Flags({"ordering": "metis"})
+    inv = a.mat.Inverse(Xs.FreeDofs(), inverse=inverse)
+    lap("factor")
+    gf.vec.data += inv * res
+    lap("solve")
+    uh, ph = gf.components
+    w = GridFunction(Xs.components[0])
+    w.Set(uB, definedon=mesh.Boundaries("body"))
+    torque = Integrate(InnerProduct(Grad(uh) + Grad(uh).trans, Grad(w)) - ph * div(w), mesh)
+    lap("torque")
+G = BoundaryFromVolumeCF(Grad(uh))
+tr = (-ph * Id(3) + G + G.trans) * specialcf.normal(3)
+surface = Integrate((y * tr[2] - z * tr[1]) * ds("body"), mesh)
+t["total"] = sum(t.values())
+print("@@" + json.dumps({"torque": torque, "torque_surface": surface, "unknowns": Xs.FreeDofs().NumSet(), "cells": mesh.ne,
+                         "timings": t, "solver": inverse, "ngsolve": ngsolve.__version__}))
+"""
+
+#: (label, flow, mesh keys, h ladder, quick ladder)
+FEM_METHODS = [
+    ("fem_flag penalty", {}, {}, [0.1, 0.07, 0.05, 0.035, 0.025], [0.14, 0.1]),
+    ("fem_flag surface", {"body": "surface"}, {}, [0.1, 0.07, 0.05, 0.035], [0.14, 0.1]),
+    ("fem_flag surface curved", {"body": "surface"}, {"curved": True}, [0.1, 0.07, 0.05, 0.035], [0.14, 0.1]),
+]
+#: (label, curving order); both on NGS_LADDER
+NGS_METHODS = [("NGSolve curve 2", 2), ("NGSolve curve 3", 3)]
+NGS_LADDER, NGS_QUICK = [0.2, 0.14, 0.1, 0.07, 0.05], [0.3, 0.2]
+PHASES = ("mesh", "curve", "assemble", "factor", "solve", "torque")
+
+
+def run_ngsolve(python: str, *args: str) -> dict:
+    """One NGSolve level in a fresh process of ``python`` (NGSolve's environment), as parsed JSON."""
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
+    done = subprocess.run([python, "-c", NGS_CHILD, *args], capture_output=True, text=True, env=env)
+    if done.returncode:
+        raise RuntimeError(f"NGSolve worker failed:\n{done.stderr[-3000:]}")
+    return json.loads([ln for ln in done.stdout.splitlines() if ln.startswith("@@")][-1][2:])
+
+
+def richardson(hs: list[float], vals: list[float]) -> dict | None:
+    """Extrapolate the three finest levels with the observed order.
+
+    Solves (v1 − v2)/(v2 − v3) = (h1^p − h2^p)/(h2^p − h3^p) for p by bisection on (0.1, 12);
+    None when the differences change sign (no asymptotic range) or no p fits.
+
+    Returns
+    -------
+    dict with ``value`` (v3 + (v3 − v2)/((h2/h3)^p − 1)), ``order`` p and the ``h`` used.
+    """
+    if len(vals) < 3:
+        return None
+    (h1, h2, h3), (v1, v2, v3) = hs[-3:], vals[-3:]
+    d1, d2 = v1 - v2, v2 - v3
+    if d1 == 0 or d2 == 0 or (d1 > 0) != (d2 > 0):
+        return None
+    f = lambda p: (h1**p - h2**p) / (h2**p - h3**p) - d1 / d2  # noqa: E731 (increasing in p)
+    lo, hi = 0.1, 12.0
+    if f(lo) > 0 or f(hi) < 0:
+        return None
+    for _ in range(100):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if f(mid) < 0 else (lo, mid)
+    p = 0.5 * (lo + hi)
+    return {"value": v3 + d2 / ((h2 / h3) ** p - 1), "order": p, "h": [h1, h2, h3]}
+
+
+def time_to(rows: list[dict], bound: float) -> dict | None:
+    """The coarsest level from which on every finer level has |error| < bound."""
+    ok = None
+    for r in reversed(rows):
+        if abs(r["error"]) >= bound:
+            break
+        ok = r
+    if ok is None:
+        return None
+    t = ok["timings"]
+    meshing = t["mesh"] + t.get("curve", 0.0)
+    return {"h": ok["h"], "total": t["total"], "without_meshing": t["total"] - meshing}
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--ngsolve-python", required=True, help="interpreter of NGSolve's own environment")
+    ap.add_argument("--fem-root", type=Path, default=Path(__file__).resolve().parents[1],
+                    help="checkout whose fem_flag is timed (default: this one)")
+    ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--reference", type=float, help="converged torque (default: NGSolve's extrapolation)")
+    ap.add_argument("--quick", action="store_true", help="two coarse levels of each method")
+    ap.add_argument("--far", type=float, default=1.5, help="NGSolve maxh away from the body")
+    ap.add_argument("--grading", type=float, default=0.3, help="netgen's mesh grading")
+    ap.add_argument("--inverse", default="auto", help="NGSolve direct solver (auto: pardiso, umfpack, ...)")
+    ap.add_argument("--out", type=Path, help="write the results as JSON here")
+    args = ap.parse_args()
+    for k in ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS"):
+        os.environ[k] = str(args.threads)
+    notes, methods = [], []
+    for label, flow, mesh, ladder, quick in FEM_METHODS:
+        rows = []
+        for h in quick if args.quick else ladder:
+            r = run_worker(args.fem_root.resolve(), FEM_CHILD, str(h), json.dumps(flow), json.dumps(mesh))
+            if "refused" in r:
+                notes.append(f"{label}: skipped, scene refused: {r['refused']}")
+                break
+            rows.append({"h": h, **r})
+            print(f"<!-- {label} h={h}: T={r['torque']:.6f} in {r['timings']['total']:.1f} s -->", flush=True)
+        if rows:
+            methods.append({"method": label, "levels": rows})
+    for label, curve in NGS_METHODS:
+        rows = []
+        for h in NGS_QUICK if args.quick else NGS_LADDER:
+            r = run_ngsolve(args.ngsolve_python, str(h), str(curve), str(args.threads), str(args.far),
+                            str(args.grading), args.inverse)
+            rows.append({"h": h, **r})
+            print(f"<!-- {label} h={h}: T={r['torque']:.6f} in {r['timings']['total']:.1f} s -->", flush=True)
+        methods.append({"method": label, "levels": rows})
+    for m in methods:
+        m["richardson"] = richardson([r["h"] for r in m["levels"]], [r["torque"] for r in m["levels"]])
+    ngs = [m for m in methods if m["method"].startswith("NGSolve")]
+    if args.reference is not None:
+        ref, ref_from = args.reference, "--reference"
+    elif ngs[-1]["richardson"]:
+        ref, ref_from = ngs[-1]["richardson"]["value"], f"{ngs[-1]['method']} extrapolation"
+    else:
+        ref, ref_from = ngs[-1]["levels"][-1]["torque"], f"{ngs[-1]['method']} finest level (no extrapolation)"
+    for m in methods:
+        for r in m["levels"]:
+            r["error"] = r["torque"] / ref - 1
+        m["time_to"] = {f"{b:g}": time_to(m["levels"], b / 100) for b in (0.2, 0.1)}
+    report(methods, ref, ref_from, notes, args)
+    if args.out:
+        args.out.write_text(json.dumps({"reference": ref, "reference_from": ref_from, "threads": args.threads,
+                                        "notes": notes, "methods": methods}, indent=1, allow_nan=False))
+    return 0
+
+
+def report(methods: list[dict], ref: float, ref_from: str, notes: list[str], args) -> None:
+    """Print the Markdown tables: levels, extrapolations, time to 0.2 % / 0.1 %."""
+    print(f"\n## Torque of the rotating spheroid, {args.threads} threads\n")
+    ngs = next((r for m in methods for r in m["levels"] if "ngsolve" in r), None)
+    if ngs:
+        print(f"NGSolve {ngs['ngsolve']}, direct solver {ngs['solver']}; far maxh {args.far}, grading {args.grading}.")
+    fem = next((r for m in methods for r in m["levels"] if "solver" in r and "ngsolve" not in r), None)
+    if fem:
+        print(f"fem_flag direct solver {fem['solver']}.")
+    print(f"Reference torque {ref:.7f} ({ref_from}).\n")
+    print("| method | h_body | cells | unknowns | torque | error | mesh s | curve s | assemble s | factor s "
+          "| solve s | torque s | total s |")
+    print("|" + "---|" * 13)
+    for m in methods:
+        for r in m["levels"]:
+            t = r["timings"]
+            cells = " | ".join(f"{t[k]:.2f}" if k in t else "–" for k in PHASES)
+            print(f"| {m['method']} | {r['h']:g} | {r['cells']} | {r['unknowns']} | {r['torque']:.6f} "
+                  f"| {r['error']:+.3%} | {cells} | {t['total']:.2f} |")
+    print("\n| method | extrapolated torque | observed order | from h | error vs reference |")
+    print("|---|---|---|---|---|")
+    for m in methods:
+        x = m["richardson"]
+        if x:
+            print(f"| {m['method']} | {x['value']:.7f} | {x['order']:.2f} | {', '.join(f'{h:g}' for h in x['h'])} "
+                  f"| {x['value'] / ref - 1:+.3%} |")
+        else:
+            print(f"| {m['method']} | – (fewer than 3 levels or not monotone) | – | – | – |")
+    print("\n| method | time to 0.2 % (h; total / without meshing) | time to 0.1 % |")
+    print("|---|---|---|")
+    for m in methods:
+        cells = []
+        for b in ("0.2", "0.1"):
+            x = m["time_to"][b]
+            cells.append(f"h {x['h']:g}: {x['total']:.1f} s / {x['without_meshing']:.1f} s" if x else "not reached")
+        print(f"| {m['method']} | {cells[0]} | {cells[1]} |")
+    for n in notes:
+        print(f"\n{n}")
+
+
+if __name__ == "__main__":
+    sys.exit(main())
