@@ -14,8 +14,11 @@ Methods, each a ladder of body mesh sizes h (every level in a fresh process):
   surface (``mesh.curved = true``).  A variant whose scene is refused (a fem_flag without the
   key) is skipped with a one-line note.
 * NGSolve: netgen OCC geometry (box minus ellipsoid, x faces identified periodic, ``maxh`` on the
-  body face, coarse far away), the body removed and u = u_B imposed, curved elements of order 2
-  and 3, symmetric storage, a direct solver (PARDISO with METIS ordering when MKL is found).  Its
+  body face, coarse far away), the body removed and u = u_B imposed, Taylor–Hood P2/P1 on curved
+  elements of order 2 and 3, and P3/P2 (curved order 3) for the reference: at fixed grading the
+  element size next to the body is about h + grading·a, so P2's body-h ladder converges slowly
+  below h ≈ 0.1, which the higher order does not.  Symmetric storage, a direct solver (PARDISO
+  with METIS ordering when MKL is found).  Its
   torque is the residual of the symmetric-stress form σ = −pI + ∇u + ∇uᵀ at the solution tested
   with w = x̂ × x on the body's boundary DOFs (zero elsewhere): since the discrete equations hold
   for every test function vanishing on the body, this depends on w's trace only (the surface
@@ -23,7 +26,7 @@ Methods, each a ladder of body mesh sizes h (every level in a fresh process):
 
 The converged value is not assumed: per method, Richardson extrapolation of its three finest
 levels with the observed order (printed).  Every level's error is against one reference (the
-extrapolation of the last NGSolve method, or ``--reference``).  Time to 0.2 % / 0.1 % is that of
+extrapolation of the last NGSolve method, P3/P2, or ``--reference``).  Time to 0.2 % / 0.1 % is that of
 the coarsest level from which on every finer level of the method is within the bound, with and
 without meshing.  "total" is the in-process wall time of one level (meshing to torque, without
 interpreter start and imports).
@@ -35,7 +38,7 @@ fem_flag's interpreter::
     python benchmarks/peer_ngsolve.py --ngsolve-python PATH [--threads 2] [--reference X] [--quick]
                                       [--fem-root CHECKOUT] [--out FILE.json]
 
-``--quick``: two coarse levels of each method (a smoke test, under two minutes).  Markdown goes to
+``--quick``: two coarse levels of each method but P3/P2 (a smoke test, under two minutes).  Markdown goes to
 stdout; ``--out`` writes the same rows as JSON.
 """
 
@@ -75,8 +78,9 @@ print("@@" + json.dumps({
 
 NGS_CHILD = r"""
 import json, sys, time
-h, curve, threads, far, grading, inverse = (float(sys.argv[1]), int(sys.argv[2]), int(sys.argv[3]),
-                                            float(sys.argv[4]), float(sys.argv[5]), sys.argv[6])
+h, order, curve, threads, far, grading = (float(sys.argv[1]), int(sys.argv[2]), int(sys.argv[3]),
+                                          int(sys.argv[4]), float(sys.argv[5]), float(sys.argv[6]))
+inverse = sys.argv[7]
 import ngsolve
 from netgen.occ import Axes, Box, Ellipsoid, IdentificationType, OCCGeometry, Pnt, X, Y
 from ngsolve import (CF, BilinearForm, BoundaryFromVolumeCF, Grad, GridFunction, H1, Id, InnerProduct, Integrate,
@@ -100,7 +104,7 @@ with TaskManager():
     lap("mesh")
     mesh.Curve(curve)
     lap("curve")
-    Xs = Periodic(VectorH1(mesh, order=2, dirichlet="body")) * Periodic(H1(mesh, order=1))
+    Xs = Periodic(VectorH1(mesh, order=order, dirichlet="body")) * Periodic(H1(mesh, order=order - 1))
     (u, p), (v, q) = Xs.TnT()
     a = BilinearForm(Xs, symmetric=True)
     a += (InnerProduct(Grad(u), Grad(v)) - div(u) * q - div(v) * p) * dx
@@ -135,9 +139,12 @@ FEM_METHODS = [
     ("fem_flag surface", {"body": "surface"}, {}, [0.1, 0.07, 0.05, 0.035], [0.14, 0.1]),
     ("fem_flag surface curved", {"body": "surface"}, {"curved": True}, [0.1, 0.07, 0.05, 0.035], [0.14, 0.1]),
 ]
-#: (label, curving order); both on NGS_LADDER
-NGS_METHODS = [("NGSolve curve 2", 2), ("NGSolve curve 3", 3)]
-NGS_LADDER, NGS_QUICK = [0.2, 0.14, 0.1, 0.07, 0.05], [0.3, 0.2]
+#: (label, velocity order, curving order, h ladder, quick ladder); the last one gives the reference
+NGS_METHODS = [
+    ("NGSolve P2/P1 curve 2", 2, 2, [0.2, 0.14, 0.1, 0.07, 0.05], [0.3, 0.2]),
+    ("NGSolve P2/P1 curve 3", 2, 3, [0.2, 0.14, 0.1, 0.07, 0.05], [0.3, 0.2]),
+    ("NGSolve P3/P2 curve 3", 3, 3, [0.3, 0.2, 0.14], []),  # not in --quick: ~150k unknowns
+]
 PHASES = ("mesh", "curve", "assemble", "factor", "solve", "torque")
 
 
@@ -218,14 +225,15 @@ def main() -> int:
             print(f"<!-- {label} h={h}: T={r['torque']:.6f} in {r['timings']['total']:.1f} s -->", flush=True)
         if rows:
             methods.append({"method": label, "levels": rows})
-    for label, curve in NGS_METHODS:
+    for label, order, curve, ladder, quick in NGS_METHODS:
         rows = []
-        for h in NGS_QUICK if args.quick else NGS_LADDER:
-            r = run_ngsolve(args.ngsolve_python, str(h), str(curve), str(args.threads), str(args.far),
+        for h in quick if args.quick else ladder:
+            r = run_ngsolve(args.ngsolve_python, str(h), str(order), str(curve), str(args.threads), str(args.far),
                             str(args.grading), args.inverse)
             rows.append({"h": h, **r})
             print(f"<!-- {label} h={h}: T={r['torque']:.6f} in {r['timings']['total']:.1f} s -->", flush=True)
-        methods.append({"method": label, "levels": rows})
+        if rows:
+            methods.append({"method": label, "levels": rows})
     for m in methods:
         m["richardson"] = richardson([r["h"] for r in m["levels"]], [r["torque"] for r in m["levels"]])
     ngs = [m for m in methods if m["method"].startswith("NGSolve")]
