@@ -133,6 +133,95 @@ print("@@" + json.dumps({"torque": torque, "torque_surface": surface, "unknowns"
                          "timings": t, "solver": inverse, "ngsolve": ngsolve.__version__}))
 """
 
+SAME_FEM_CHILD = r"""
+import json, sys, tempfile
+from pathlib import Path
+import meshio, numpy as np
+import fem_flag
+from fem_flag.fem.observables import body_force_and_torque
+from fem_flag.scene import load_scene
+from fem_flag.runner import run
+name, h, out = sys.argv[1], sys.argv[2], sys.argv[3]
+scene = load_scene(name) if h == "scene" else load_scene(name).with_updates(mesh={"h_body": float(h)})
+with tempfile.TemporaryDirectory() as d:
+    res = run(scene, cache_dir=d)
+    m = meshio.read(Path(d) / res.mesh_info["mesh_file"])
+prob = res.problem  # the held rotation's torque, to check that both solved the same discrete problem
+uB = prob.rigid_velocity(0.0, 1.0)
+u, _ = prob.expand(res.solver.solve(prob.rhs(body_velocity=uB)), body_velocity=uB)
+names = {(int(t), int(dim)): k for k, (t, dim) in m.field_data.items()}
+arrays = {"points": m.points}
+for block, tags in zip(m.cells, m.cell_data["gmsh:physical"]):
+    if block.type in ("tetra", "triangle"):
+        for t in np.unique(tags):
+            key = f"{block.type}:{names[int(t), 3 if block.type == 'tetra' else 2]}"
+            arrays[key] = np.concatenate([arrays.get(key, np.zeros((0, block.data.shape[1]), int)), block.data[tags == t]])
+np.savez(out, **arrays)
+print("@@" + json.dumps({"fem_flag": fem_flag.__file__, "torque": float(body_force_and_torque(prob, u, uB)[1][0]),
+                         "unknowns": prob.n_unknowns, "cells": res.mesh_info["cells"], "timings": res.timings,
+                         "penalty": scene.flow.penalty, "solver": res.solver_info.get("backend")}))
+"""
+
+SAME_NGS_CHILD = r"""
+import json, sys, time
+import numpy as np
+from netgen.meshing import FaceDescriptor, Mesh as NGMesh, PointId
+from ngsolve import (CF, BilinearForm, GridFunction, H1, InnerProduct, Integrate, LinearForm, Mesh, Periodic,
+                     SetNumThreads, TaskManager, VectorH1, Grad, div, dx, y, z)
+from ngsolve.la import GetAvailableSolvers
+from pyngcore import Flags
+path, threads, eps = sys.argv[1], int(sys.argv[2]), float(sys.argv[3])
+SetNumThreads(threads)
+t, T = {}, time.perf_counter()
+def lap(name):
+    global T
+    now = time.perf_counter(); t[name] = now - T; T = now
+d = np.load(path)
+P, m = d["points"], NGMesh(dim=3)
+m.AddPoints(np.ascontiguousarray(P, dtype=float))
+vols = [k for k in d.files if k.startswith("tetra:")]
+for i, k in enumerate(vols, 1):
+    m.SetMaterial(i, k[6:])
+    m.AddElements(dim=3, index=i, data=np.ascontiguousarray(d[k], dtype=np.int32), base=0)
+for j, k in enumerate([k for k in d.files if k.startswith("triangle:")], 1):
+    m.Add(FaceDescriptor(surfnr=j, domin=vols.index("tetra:fluid") + 1, domout=0, bc=j))
+    m.SetBCName(j - 1, k[9:])
+    m.AddElements(dim=2, index=j, data=np.ascontiguousarray(d[k], dtype=np.int32), base=0)
+lo, hi = np.unique(d["triangle:xmin"]), np.unique(d["triangle:xmax"])  # periodic pairs: same (y, z)
+lo, hi = lo[np.lexsort(np.round(P[lo, 1:], 7).T)], hi[np.lexsort(np.round(P[hi, 1:], 7).T)]
+assert len(lo) == len(hi) and np.abs(P[lo, 1:] - P[hi, 1:]).max() < 1e-7, "periodic faces do not match"
+for i, j in zip(lo, hi):
+    m.AddPointIdentification(PointId(int(i) + 1), PointId(int(j) + 1), identnr=1, type=2)
+mesh = Mesh(m)
+lap("mesh")
+with TaskManager():
+    Xs = Periodic(VectorH1(mesh, order=2)) * Periodic(H1(mesh, order=1))
+    (u, p), (v, q) = Xs.TnT()
+    a = BilinearForm(Xs, symmetric=True)
+    a += (InnerProduct(Grad(u), Grad(v)) - div(u) * q - div(v) * p) * dx + (1 / eps) * u * v * dx("body")
+    a.Assemble()
+    uB = CF((0, -z, y))
+    f = LinearForm((1 / eps) * uB * v * dx("body")).Assemble()
+    lap("assemble")
+    inverse = sys.argv[4]
+    if inverse == "auto":
+        inverse = next(s for s in ("pardiso", "umfpack", "sparsecholesky") if s in GetAvailableSolvers())
+    if inverse == "pardiso":
+        a.mat.inverse_flags = Flags({"ordering": "metis"})
+    inv = a.mat.Inverse(Xs.FreeDofs(), inverse=inverse)
+    lap("factor")
+    gf = GridFunction(Xs)
+    gf.vec.data = inv * f.vec
+    lap("solve")
+    dv = uB - gf.components[0]
+    torque = Integrate((1 / eps) * (y * dv[2] - z * dv[1]) * dx("body"), mesh)
+t["total"] = sum(t.values())
+print("@@" + json.dumps({"torque": torque, "unknowns": Xs.FreeDofs().NumSet(), "cells": mesh.ne, "timings": t,
+                         "matrix_entries": a.mat.nze, "solver": inverse}))
+"""
+#: (scene, h_body or "scene") of the same-mesh comparison
+SAME_MESH = [("spheroid-rotation", "0.08"), ("helix-newtonian", "scene")]
+
 #: (label, flow, mesh keys, h ladder, quick ladder)
 FEM_METHODS = [
     ("fem_flag penalty", {}, {}, [0.1, 0.07, 0.05, 0.035, 0.025], [0.14, 0.1]),
@@ -148,10 +237,10 @@ NGS_METHODS = [
 PHASES = ("mesh", "curve", "assemble", "factor", "solve", "torque")
 
 
-def run_ngsolve(python: str, *args: str) -> dict:
-    """One NGSolve level in a fresh process of ``python`` (NGSolve's environment), as parsed JSON."""
+def run_ngsolve(python: str, source: str, *args: str) -> dict:
+    """``python -c source *args`` in a fresh process of ``python`` (NGSolve's environment), parsed."""
     env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
-    done = subprocess.run([python, "-c", NGS_CHILD, *args], capture_output=True, text=True, env=env)
+    done = subprocess.run([python, "-c", source, *args], capture_output=True, text=True, env=env)
     if done.returncode:
         raise RuntimeError(f"NGSolve worker failed:\n{done.stderr[-3000:]}")
     return json.loads([ln for ln in done.stdout.splitlines() if ln.startswith("@@")][-1][2:])
@@ -209,6 +298,7 @@ def main() -> int:
     ap.add_argument("--far", type=float, default=1.5, help="NGSolve maxh away from the body")
     ap.add_argument("--grading", type=float, default=0.3, help="netgen's mesh grading")
     ap.add_argument("--inverse", default="auto", help="NGSolve direct solver (auto: pardiso, umfpack, ...)")
+    ap.add_argument("--same-mesh", action="store_true", help="also: fem_flag's own meshes solved by NGSolve")
     ap.add_argument("--out", type=Path, help="write the results as JSON here")
     args = ap.parse_args()
     for k in ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS"):
@@ -228,7 +318,7 @@ def main() -> int:
     for label, order, curve, ladder, quick in NGS_METHODS:
         rows = []
         for h in quick if args.quick else ladder:
-            r = run_ngsolve(args.ngsolve_python, str(h), str(order), str(curve), str(args.threads), str(args.far),
+            r = run_ngsolve(args.ngsolve_python, NGS_CHILD, str(h), str(order), str(curve), str(args.threads), str(args.far),
                             str(args.grading), args.inverse)
             rows.append({"h": h, **r})
             print(f"<!-- {label} h={h}: T={r['torque']:.6f} in {r['timings']['total']:.1f} s -->", flush=True)
@@ -247,15 +337,34 @@ def main() -> int:
         for r in m["levels"]:
             r["error"] = r["torque"] / ref - 1
         m["time_to"] = {f"{b:g}": time_to(m["levels"], b / 100) for b in (0.2, 0.1)}
-    report(methods, ref, ref_from, notes, args)
+    same = same_mesh(args) if args.same_mesh else []
+    report(methods, ref, ref_from, notes, same, args)
     if args.out:
         args.out.write_text(json.dumps({"reference": ref, "reference_from": ref_from, "threads": args.threads,
-                                        "notes": notes, "methods": methods}, indent=1, allow_nan=False))
+                                        "notes": notes, "methods": methods, "same_mesh": same},
+                                       indent=1, allow_nan=False))
     return 0
 
 
-def report(methods: list[dict], ref: float, ref_from: str, notes: list[str], args) -> None:
-    """Print the Markdown tables: levels, extrapolations, time to 0.2 % / 0.1 %."""
+def same_mesh(args) -> list[dict]:
+    """fem_flag's penalty scenes (P2/P1, body cells penalised) and NGSolve on the very same mesh and
+    discretisation (mesh read from fem_flag's file, x faces identified), one fresh process each."""
+    import tempfile
+
+    rows = []
+    for scene, h in SAME_MESH:
+        with tempfile.TemporaryDirectory() as d:
+            npz = str(Path(d) / "mesh.npz")
+            fem = run_worker(args.fem_root.resolve(), SAME_FEM_CHILD, scene, h, npz)
+            ngs = run_ngsolve(args.ngsolve_python, SAME_NGS_CHILD, npz, str(args.threads), str(fem["penalty"]),
+                              args.inverse)
+        rows.append({"scene": scene, "h_body": h, "fem_flag": fem, "ngsolve": ngs})
+        print(f"<!-- same mesh {scene}: fem_flag T={fem['torque']:.9f}, NGSolve T={ngs['torque']:.9f} -->", flush=True)
+    return rows
+
+
+def report(methods: list[dict], ref: float, ref_from: str, notes: list[str], same: list[dict], args) -> None:
+    """Print the Markdown tables: levels, extrapolations, time to 0.2 % / 0.1 %, same mesh."""
     print(f"\n## Torque of the rotating spheroid, {args.threads} threads\n")
     ngs = next((r for m in methods for r in m["levels"] if "ngsolve" in r), None)
     if ngs:
@@ -290,6 +399,15 @@ def report(methods: list[dict], ref: float, ref_from: str, notes: list[str], arg
             x = m["time_to"][b]
             cells.append(f"h {x['h']:g}: {x['total']:.1f} s / {x['without_meshing']:.1f} s" if x else "not reached")
         print(f"| {m['method']} | {cells[0]} | {cells[1]} |")
+    if same:
+        print("\nSame mesh (fem_flag's penalty mesh and discretisation in both; held rotation's torque):\n")
+        print("| scene | code | cells | unknowns | torque | mesh s | assemble s | factor s | solve s |")
+        print("|---|---|---|---|---|---|---|---|---|")
+        for r in same:
+            for code in ("fem_flag", "ngsolve"):
+                x, t = r[code], r[code]["timings"]
+                print(f"| {r['scene']} | {code} | {x['cells']} | {x['unknowns']} | {x['torque']:.9f} | "
+                      + " | ".join(f"{t[k]:.2f}" for k in ("mesh", "assemble", "factor", "solve")) + " |")
     for n in notes:
         print(f"\n{n}")
 
