@@ -26,7 +26,10 @@ Methods, each a ladder of body mesh sizes h (every level in a fresh process):
 
 The converged value is not assumed: per method, Richardson extrapolation of its three finest
 levels with the observed order (printed).  Every level's error is against one reference (the
-extrapolation of the last NGSolve method, P3/P2, or ``--reference``).  Time to 0.2 % / 0.1 % is that of
+extrapolation of the last NGSolve method, P3/P2, or ``--reference``).  With the mesh
+grading (NGSolve) or growth (fem_flag) held fixed, a body-h ladder converges to a limit that
+keeps the grading's error: its observed order is the ladder's, and a ladder whose own limit is
+off the reference by more than a bound is marked when it merely passes through that bound.  Time to 0.2 % / 0.1 % is that of
 the coarsest level from which on every finer level of the method is within the bound, with and
 without meshing.  "total" is the in-process wall time of one level (meshing to torque, without
 interpreter start and imports).
@@ -227,6 +230,10 @@ FEM_METHODS = [
     ("fem_flag penalty", {}, {}, [0.1, 0.07, 0.05, 0.035, 0.025], [0.14, 0.1]),
     ("fem_flag surface", {"body": "surface"}, {}, [0.1, 0.07, 0.05, 0.035], [0.14, 0.1]),
     ("fem_flag surface curved", {"body": "surface"}, {"curved": True}, [0.1, 0.07, 0.05, 0.035], [0.14, 0.1]),
+    # the scene's growth 0.5 leaves a body-h ladder a limit off by ~0.3 % here (measured: 0.5 → 0.3 → 0.2
+    # at h 0.05 moves the torque by −0.20 %, −0.04 %); a finer growth for comparison
+    ("fem_flag surface curved growth 0.3", {"body": "surface"}, {"curved": True, "growth": 0.3},
+     [0.07, 0.05, 0.035], []),
 ]
 #: (label, velocity order, curving order, h ladder, quick ladder); the last one gives the reference
 NGS_METHODS = [
@@ -254,7 +261,7 @@ def richardson(hs: list[float], vals: list[float]) -> dict | None:
 
     Returns
     -------
-    dict with ``value`` (v3 + (v3 − v2)/((h2/h3)^p − 1)), ``order`` p and the ``h`` used.
+    dict with ``value`` (v3 − (v2 − v3)/((h2/h3)^p − 1)), ``order`` p and the ``h`` used.
     """
     if len(vals) < 3:
         return None
@@ -270,7 +277,7 @@ def richardson(hs: list[float], vals: list[float]) -> dict | None:
         mid = 0.5 * (lo + hi)
         lo, hi = (mid, hi) if f(mid) < 0 else (lo, mid)
     p = 0.5 * (lo + hi)
-    return {"value": v3 + d2 / ((h2 / h3) ** p - 1), "order": p, "h": [h1, h2, h3]}
+    return {"value": v3 - d2 / ((h2 / h3) ** p - 1), "order": p, "h": [h1, h2, h3]}
 
 
 def time_to(rows: list[dict], bound: float) -> dict | None:
@@ -397,7 +404,11 @@ def report(methods: list[dict], ref: float, ref_from: str, notes: list[str], sam
         cells = []
         for b in ("0.2", "0.1"):
             x = m["time_to"][b]
-            cells.append(f"h {x['h']:g}: {x['total']:.1f} s / {x['without_meshing']:.1f} s" if x else "not reached")
+            cell = f"h {x['h']:g}: {x['total']:.1f} s / {x['without_meshing']:.1f} s" if x else "not reached"
+            lim = m["richardson"]["value"] / ref - 1 if m["richardson"] else None
+            if x and lim is not None and abs(lim) >= float(b) / 100:
+                cell += f" (own limit {lim:+.2%}: passing through, not converged)"
+            cells.append(cell)
         print(f"| {m['method']} | {cells[0]} | {cells[1]} |")
     if same:
         print("\nSame mesh (fem_flag's penalty mesh and discretisation in both; held rotation's torque):\n")
