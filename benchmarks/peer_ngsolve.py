@@ -39,10 +39,12 @@ NGSolve is not a dependency of fem_flag and lives in its own environment, e.g.
 fem_flag's interpreter::
 
     python benchmarks/peer_ngsolve.py --ngsolve-python PATH [--threads 2] [--reference X] [--quick]
-                                      [--fem-root CHECKOUT] [--out FILE.json]
+                                      [--fem-root CHECKOUT] [--same-mesh] [--out FILE.json]
 
 ``--quick``: two coarse levels of each method but P3/P2 (a smoke test, under two minutes).  Markdown goes to
-stdout; ``--out`` writes the same rows as JSON.
+stdout; ``--out`` writes the same rows as JSON.  ``--same-mesh`` adds fem_flag's own penalty meshes
+(spheroid h 0.08, ``helix-newtonian``) solved by NGSolve with the identical discretisation: the
+torques agree to ~1e-11, so the phase times there compare the codes alone.
 """
 
 from __future__ import annotations
@@ -230,8 +232,8 @@ FEM_METHODS = [
     ("fem_flag penalty", {}, {}, [0.1, 0.07, 0.05, 0.035, 0.025], [0.14, 0.1]),
     ("fem_flag surface", {"body": "surface"}, {}, [0.1, 0.07, 0.05, 0.035], [0.14, 0.1]),
     ("fem_flag surface curved", {"body": "surface"}, {"curved": True}, [0.1, 0.07, 0.05, 0.035], [0.14, 0.1]),
-    # the scene's growth 0.5 leaves a body-h ladder a limit off by ~0.3 % here (measured: 0.5 → 0.3 → 0.2
-    # at h 0.05 moves the torque by −0.20 %, −0.04 %); a finer growth for comparison
+    # the scene's growth 0.5 leaves the curved body-h ladder a limit ~0.16 % high (measured: growth
+    # 0.5 → 0.3 → 0.2 at h 0.05 moves the torque by −0.20 %, −0.04 %); a finer growth for comparison
     ("fem_flag surface curved growth 0.3", {"body": "surface"}, {"curved": True, "growth": 0.3},
      [0.07, 0.05, 0.035], []),
 ]
