@@ -147,10 +147,15 @@ def run(p: SimpleNamespace) -> list[dict]:
                 print(f"    log form ({p.log_splitting}, dt {p.log_dt}): K = {row['K_log']:.3f} ({row['log_status']}, "
                       f"min eig(c) {sl.min_conformation_eigenvalue():.3g}, {row['log_seconds']:.0f} s)", flush=True)
 
-    if p.out:
-        with open(p.out, "w") as fh:
-            json.dump(results, fh, indent=1)
-    return results
+    return _save(results, p.out)
+
+
+def _save(rows: list[dict], path) -> list[dict]:
+    """Write the rows as JSON to ``path`` (if given) and return them."""
+    if path:
+        with open(path, "w") as fh:
+            json.dump(rows, fh, indent=1)
+    return rows
 
 
 # %% [markdown]
@@ -188,10 +193,7 @@ def time_steps(p: SimpleNamespace) -> list[dict]:
                              relative_error=err, dt_within_0_1_percent=float(dt_1e3), published=PUBLISHED.get(wi)))
             print(f"  order {order:.2f}; dt → 0: K = {limit:.5f}; relative errors "
                   f"{', '.join(f'{e:.1e}' for e in err)}; largest dt within 0.1 %: {dt_1e3:.3g}", flush=True)
-    if p.out:
-        with open(p.out, "w") as fh:
-            json.dump(rows, fh, indent=1)
-    return rows
+    return _save(rows, p.out)
 
 
 def time_step_checks(rows: list[dict], p: SimpleNamespace) -> None:

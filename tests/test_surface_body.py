@@ -57,30 +57,26 @@ def solve_exact_box(bm, exact):
 
 
 @pytest.mark.parametrize("curved", [False, True])
-def test_rotating_sphere_torque(sphere, curved):
-    # measured at h_body 0.1: straight −0.32 %, curved +0.91 % (curved converges at order ≈ 2 from
-    # above: +4.3, +1.9, +0.9, +0.5 % at h 0.2, 0.14, 0.1, 0.07; straight partly cancels its
-    # polyhedral deficit against that).  2 % bounds the P2 error at this h; the Laplacian-form
-    # reaction (no (∇u)ᵀ term) would be 33 % low, the penalty-free interior 0 %.
+@pytest.mark.parametrize("motion", ["rotation", "translation"])
+def test_sphere_reactions_against_exact(sphere, curved, motion):
+    # rotation: the torque 8π a³ (rotlet); translation: the drag 6π a (Stokes; the pressure part of
+    # the reaction).  Measured at h_body 0.1 for the torque: straight −0.32 %, curved +0.91 %
+    # (curved converges at order ≈ 2 from above: +4.3, +1.9, +0.9, +0.5 % at h 0.2, 0.14, 0.1, 0.07;
+    # straight partly cancels its polyhedral deficit against that).  2 % bounds the P2 error at this
+    # h; the Laplacian-form reaction (no (∇u)ᵀ term) would be 33 % low.  The other component (no
+    # net force of a rotation, no axial torque of a translation) measures the mesh's asymmetry, an
+    # error of the same size (0.14 % of N at h 0.1), so the same 2 % bounds it.
     bm = fluid_only(sphere)
     if curved:
         bm = curve_interface(bm, spheroid_projection(A, A))
-    F, N = solve_exact_box(bm, rotlet)
-    assert N[0] == pytest.approx(8 * math.pi * A**3, rel=0.02)
-    # no net force of a rotation: what there is measures the mesh's asymmetry, an error of the
-    # torque's size (measured 0.14 % of N at h 0.1), so the torque's 2 % bounds it
-    assert np.abs(F).max() < 0.02 * N[0]
-
-
-@pytest.mark.parametrize("curved", [False, True])
-def test_translating_sphere_drag(sphere, curved):
-    # the pressure part of the reaction: Stokes drag 6π a on the same mesh; same P2 error scale
-    bm = fluid_only(sphere)
-    if curved:
-        bm = curve_interface(bm, spheroid_projection(A, A))
-    F, N = solve_exact_box(bm, stokes_sphere)
-    assert F[0] == pytest.approx(6 * math.pi * A, rel=0.02)
-    assert abs(N[0]) < 0.02 * F[0]  # no axial torque of a translation (mesh asymmetry, as above)
+    if motion == "rotation":
+        F, N = solve_exact_box(bm, rotlet)
+        value, exact, other = N[0], 8 * math.pi * A**3, np.abs(F).max()
+    else:
+        F, N = solve_exact_box(bm, stokes_sphere)
+        value, exact, other = F[0], 6 * math.pi * A, abs(N[0])
+    assert value == pytest.approx(exact, rel=0.02)
+    assert other < 0.02 * value
 
 
 def test_curved_surface_encloses_the_exact_volume(sphere):
