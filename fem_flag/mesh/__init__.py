@@ -22,7 +22,8 @@ Modules, one job each: :mod:`.helix`, :mod:`.spheroid`, :mod:`.sheet` and
 meshes; :mod:`.base` holds :class:`BodyMesh` and the input checks,
 :mod:`.gmsh_tools` the gmsh steps the 3-D builders share, :mod:`.cache` the
 hash-keyed mesh cache (see :func:`default_cache_dir`), :mod:`.loaders` the
-``.msh`` readers and the measures of a loaded mesh.
+``.msh`` readers and the measures of a loaded mesh, :mod:`.surface` the body as a
+boundary (the fluid-only mesh and its curved, isoparametric P2 body surface).
 """
 
 from .base import BodyMesh
