@@ -31,23 +31,11 @@ import h5py
 import numpy as np
 
 from fem_flag.fem.points import PointEvaluator
+from fem_flag.mesh.surface import helix_closest
 from fem_flag.runner import run
 from fem_flag.scene import scene_from_dict
 
 EDGES = (0.2, 0.3, 0.4, 0.5, 0.7, 1.0, 1.5, 2.0, 3.0, 5.0)  # distance bins from the centreline (1/k)
-
-
-def centreline_distance(x: np.ndarray, alpha: float, R: float) -> np.ndarray:
-    """Distance (1/k) of points (3, n) from the centreline (α s, R cos s, R sin s) (Newton in s)."""
-    th = np.arctan2(x[2], x[1])
-    s = th + 2 * math.pi * np.round((x[0] / alpha - th) / (2 * math.pi))
-    for _ in range(60):
-        c, sn = np.cos(s), np.sin(s)
-        d = np.vstack([x[0] - alpha * s, x[1] - R * c, x[2] - R * sn])
-        g = -alpha * d[0] + R * sn * d[1] - R * c * d[2]
-        s -= np.clip(g / (alpha**2 + R**2 + R * c * d[1] + R * sn * d[2]), -0.5, 0.5)
-    c, sn = np.cos(s), np.sin(s)
-    return np.linalg.norm(np.vstack([x[0] - alpha * s, x[1] - R * c, x[2] - R * sn]), axis=0)
 
 
 def main() -> None:
@@ -74,7 +62,7 @@ def main() -> None:
     du = du if du.shape == Q.shape else du.T
     c = s * np.einsum("ij,ij->i", Q, du)  # c_i / (w H): the dumbbell's share of the torque
     g = coupled.geometry
-    dist = centreline_distance(rc.T, math.cos(g.phi), math.sin(g.phi))
+    dist = np.linalg.norm(rc.T - helix_closest(rc.T, math.cos(g.phi), math.sin(g.phi)), axis=0)
     b = np.digitize(dist, EDGES)
     p = np.array([np.mean(b == k) for k in range(len(EDGES) + 1)])
     r = np.array([np.sqrt(np.mean(c[b == k] ** 2)) if np.any(b == k) else 0.0 for k in range(len(EDGES) + 1)])

@@ -60,12 +60,13 @@ def solve_exact_box(bm, exact):
 @pytest.mark.parametrize("motion", ["rotation", "translation"])
 def test_sphere_reactions_against_exact(sphere, curved, motion):
     # rotation: the torque 8π a³ (rotlet); translation: the drag 6π a (Stokes; the pressure part of
-    # the reaction).  Measured at h_body 0.1 for the torque: straight −0.32 %, curved +0.91 %
-    # (curved converges at order ≈ 2 from above: +4.3, +1.9, +0.9, +0.5 % at h 0.2, 0.14, 0.1, 0.07;
-    # straight partly cancels its polyhedral deficit against that).  2 % bounds the P2 error at this
-    # h; the Laplacian-form reaction (no (∇u)ᵀ term) would be 33 % low.  The other component (no
-    # net force of a rotation, no axial torque of a translation) measures the mesh's asymmetry, an
-    # error of the same size (0.14 % of N at h 0.1), so the same 2 % bounds it.
+    # the reaction).  Measured on this mesh: torque −0.30 % straight, +0.93 % curved; drag −0.28 %,
+    # +0.64 %.  The curved torque converges at order ≈ 2 from above (+4.3, +1.9, +0.9, +0.5 % at
+    # h 0.2, 0.14, 0.1, 0.07); the straight one partly cancels that against its polyhedral deficit.
+    # 2 % bounds the P2 error at this h; the Laplacian-form reaction (no (∇u)ᵀ term) gives 2/3 of the
+    # exact torque (theory).  The other component (net force of a rotation, axial torque of a
+    # translation) measures the mesh's asymmetry, an error of the same kind (≤ 0.14 % measured), so
+    # the same 2 % bounds it.
     bm = fluid_only(sphere)
     if curved:
         bm = curve_interface(bm, spheroid_projection(A, A))
@@ -81,7 +82,7 @@ def test_sphere_reactions_against_exact(sphere, curved, motion):
 
 def test_curved_surface_encloses_the_exact_volume(sphere):
     # the straight surface is an inscribed polyhedron (second-order volume deficit); the quadratic
-    # one is third-order close: measured 1.2e-2 against 2e-4 relative body volume at h 0.1.
+    # one is third-order close: measured 1.4e-2 against 2.6e-5 relative body volume at h 0.1.
     straight = fluid_only(sphere)
     curved = curve_interface(straight, spheroid_projection(A, A))
     box, body = 27.0, 4 / 3 * math.pi * A**3

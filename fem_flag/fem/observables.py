@@ -88,22 +88,21 @@ def penalty_force_and_torque(
 
 def _reaction_rows(problem: StokesProblem) -> tuple:
     """The symmetric-stress rows of the body-surface dofs (cached on the problem): velocity blocks
-    [i][j] (n_body, n_reduced) and pressure blocks [i] (n_body, n_p reduced), and the dofs' x."""
+    [i][j] (n_body, n_reduced), pressure blocks [i] (n_body, n_p reduced), the dofs' x and the
+    representatives of the reduced velocity and pressure dofs."""
     if "reaction" not in problem._cache:
-        P, Pp, body, d = problem.Pu, problem.Pp, problem.body_dofs, problem.dim
-        K = (P.T @ problem.K @ P).tocsr()[body]
-        rows = [[None] * d for _ in range(d)]
-        for i in range(d):
-            for j in range(d):
-                # (∇u)ᵀ:∇v for test component i, trial j: ∫ ∂_i u_j ∂_j v_i (the grad-div form's indices swapped)
-                Cij = asm(_cross(j, i), problem.ubasis)
-                if problem.grad_div > 0:
-                    Cij = Cij + problem.grad_div * asm(_cross(i, j), problem.ubasis)
-                Cij = (P.T @ Cij @ P).tocsr()[body]
-                rows[i][j] = (Cij + K).tocsr() if i == j else Cij
-        B = [(Pp.T @ Di @ P).tocsr()[:, body].T.tocsr() for Di in problem.D]
-        x = problem.ubasis.doflocs[:, representative_dofs(P)[body]]
-        problem._cache["reaction"] = (rows, B, x)
+        P, body, d, g = problem.Pu, problem.body_dofs, problem.dim, problem.grad_div
+        # G[i][j] = ∫ ∂_j u ∂_i v (trial component j, test i) is the grad-div block; the
+        # (∇u)ᵀ:∇v block of the same pair, ∫ ∂_i u_j ∂_j v_i, is its transpose, so one assembly
+        # per (i, j) serves both
+        G = [[(P.T @ asm(_cross(i, j), problem.ubasis) @ P).tocsr() for j in range(d)] for i in range(d)]
+        K = (P.T @ problem.K @ P).tocsr()
+        rows = [[((G[i][j].T + g * G[i][j] + (K if i == j else 0)).tocsr())[body] for j in range(d)]
+                for i in range(d)]
+        B = [(problem.Pp.T @ Di @ P).tocsr()[:, body].T.tocsr() for Di in problem.D]
+        rep = representative_dofs(P)
+        problem._cache["reaction"] = (rows, B, problem.ubasis.doflocs[:, rep[body]], rep,
+                                      representative_dofs(problem.Pp))
     return problem._cache["reaction"]
 
 
@@ -124,8 +123,7 @@ def reaction_force_and_torque(problem: StokesProblem, u: np.ndarray, p: np.ndarr
     -------
     F, N : (3,) arrays, units η_s ω/k² and η_s ω/k³; N about the x axis through the origin.
     """
-    rows, B, x = _reaction_rows(problem)
-    rep, prep = representative_dofs(problem.Pu), representative_dofs(problem.Pp)
+    rows, B, x, rep, prep = _reaction_rows(problem)
     ur, pr = u[:, rep], p[prep]
     r = np.array([sum(rows[i][j] @ ur[j] for j in range(problem.dim)) - B[i] @ pr for i in range(problem.dim)])
     if load is not None:

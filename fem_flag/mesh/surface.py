@@ -28,7 +28,7 @@ from .base import BodyMesh
 
 logger = logging.getLogger(__name__)
 
-__all__ = ["curve_interface", "fluid_only", "helix_projection", "spheroid_projection"]
+__all__ = ["curve_interface", "fluid_only", "helix_closest", "helix_projection", "spheroid_projection"]
 
 
 def fluid_only(bm: BodyMesh) -> BodyMesh:
@@ -106,34 +106,42 @@ def spheroid_projection(b: float, a: float) -> Callable[[np.ndarray], np.ndarray
     return project
 
 
-def helix_projection(alpha: float, R: float, r_f: float, phase: float = 0.0) -> Callable[[np.ndarray], np.ndarray]:
-    """Points onto the tube of radius r_f around C(s) = (α s, R cos(s + phase), R sin(s + phase)).
+def helix_closest(x: np.ndarray, alpha: float, R: float, phase: float = 0.0) -> np.ndarray:
+    """Closest points C(s*) on the centreline C(s) = (α s, R cos(s + phase), R sin(s + phase)) of points x (3, n).
 
-    The closest centreline parameter s solves (x − C(s))·C'(s) = 0 (Newton from the point's own
-    angle, unwrapped to the nearest turn of x/α); the point moves along x − C(s) to distance r_f.
+    s* solves (x − C(s))·C'(s) = 0: Newton from the point's own angle, unwrapped to the nearest turn
+    of x/α (steps capped at 0.5, which keeps far points on their branch).
 
     Raises
     ------
     RuntimeError
-        When the Newton iteration does not converge (a point far from the tube).
+        When the iteration does not converge.
+    """
+    th = np.arctan2(x[2], x[1]) - phase
+    s = th + 2 * math.pi * np.round((x[0] / alpha - th) / (2 * math.pi))
+    for _ in range(60):
+        c, sn = np.cos(s + phase), np.sin(s + phase)
+        d = np.vstack([x[0] - alpha * s, x[1] - R * c, x[2] - R * sn])
+        g = -alpha * d[0] + R * sn * d[1] - R * c * d[2]  # −(x − C)·C'
+        dg = alpha**2 + R**2 + R * c * d[1] + R * sn * d[2]  # its derivative in s
+        step = np.clip(g / dg, -0.5, 0.5)
+        s = s - step
+        if np.max(np.abs(step), initial=0.0) < 1e-14:
+            break
+    else:
+        raise RuntimeError("helix_closest: closest-point iteration did not converge")
+    return np.vstack([alpha * s, R * np.cos(s + phase), R * np.sin(s + phase)])
+
+
+def helix_projection(alpha: float, R: float, r_f: float, phase: float = 0.0) -> Callable[[np.ndarray], np.ndarray]:
+    """Points onto the tube of radius r_f around C(s) = (α s, R cos(s + phase), R sin(s + phase)).
+
+    Each point moves along x − C(s*) to distance r_f, C(s*) its closest centreline point
+    (:func:`helix_closest`).
     """
 
     def project(x: np.ndarray) -> np.ndarray:
-        th = np.arctan2(x[2], x[1]) - phase
-        s = th + 2 * math.pi * np.round((x[0] / alpha - th) / (2 * math.pi))
-        for _ in range(50):
-            c, sn = np.cos(s + phase), np.sin(s + phase)
-            d = np.vstack([x[0] - alpha * s, x[1] - R * c, x[2] - R * sn])
-            g = -alpha * d[0] + R * sn * d[1] - R * c * d[2]  # (x − C)·C'
-            dg = alpha**2 + R**2 + R * c * d[1] + R * sn * d[2]  # d/ds of g
-            step = g / dg
-            s = s - step
-            if np.max(np.abs(step)) < 1e-14:
-                break
-        else:
-            raise RuntimeError("helix_projection: closest-point iteration did not converge")
-        c, sn = np.cos(s + phase), np.sin(s + phase)
-        centre = np.vstack([alpha * s, R * c, R * sn])
+        centre = helix_closest(x, alpha, R, phase)
         d = x - centre
         return centre + r_f * d / np.linalg.norm(d, axis=0)
 

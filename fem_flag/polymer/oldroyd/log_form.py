@@ -32,6 +32,7 @@ import time
 
 import numpy as np
 import scipy.sparse as sp
+import scipy.sparse.linalg as spla
 
 from .monitor import ViscoelasticBreakdown
 from .stress_form import StressLinearSolver, StressSpace
@@ -141,8 +142,6 @@ class LogStep:
         Costs two local half steps, one LU of the SUPG mass (used for both projections) and one of
         the Crank–Nicolson operator per step.
         """
-        import scipy.sparse.linalg as spla
-
         space = self.space
         ns, nc = space.ns, space.ncomp
         t0 = time.perf_counter()
