@@ -51,7 +51,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import os
 import subprocess
 import sys
@@ -59,6 +58,8 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from checkout import run_worker  # noqa: E402
+
+from fem_flag.studies.convergence import richardson_graded  # noqa: E402
 
 FEM_CHILD = r"""
 import json, sys, tempfile, time
@@ -255,33 +256,6 @@ def run_ngsolve(python: str, source: str, *args: str) -> dict:
     return json.loads([ln for ln in done.stdout.splitlines() if ln.startswith("@@")][-1][2:])
 
 
-def richardson(hs: list[float], vals: list[float]) -> dict | None:
-    """Extrapolate the three finest levels with the observed order.
-
-    Solves (v1 − v2)/(v2 − v3) = (h1^p − h2^p)/(h2^p − h3^p) for p by bisection on (0.1, 12);
-    None when the differences change sign (no asymptotic range) or no p fits.
-
-    Returns
-    -------
-    dict with ``value`` (v3 − (v2 − v3)/((h2/h3)^p − 1)), ``order`` p and the ``h`` used.
-    """
-    if len(vals) < 3:
-        return None
-    (h1, h2, h3), (v1, v2, v3) = hs[-3:], vals[-3:]
-    d1, d2 = v1 - v2, v2 - v3
-    if d1 == 0 or d2 == 0 or (d1 > 0) != (d2 > 0):
-        return None
-    f = lambda p: (h1**p - h2**p) / (h2**p - h3**p) - d1 / d2  # noqa: E731 (increasing in p)
-    lo, hi = 0.1, 12.0
-    if f(lo) > 0 or f(hi) < 0:
-        return None
-    for _ in range(100):
-        mid = 0.5 * (lo + hi)
-        lo, hi = (mid, hi) if f(mid) < 0 else (lo, mid)
-    p = 0.5 * (lo + hi)
-    return {"value": v3 - d2 / ((h2 / h3) ** p - 1), "order": p, "h": [h1, h2, h3]}
-
-
 def time_to(rows: list[dict], bound: float) -> dict | None:
     """The coarsest level from which on every finer level has |error| < bound."""
     ok = None
@@ -334,7 +308,7 @@ def main() -> int:
         if rows:
             methods.append({"method": label, "levels": rows})
     for m in methods:
-        m["richardson"] = richardson([r["h"] for r in m["levels"]], [r["torque"] for r in m["levels"]])
+        m["richardson"] = richardson_graded([r["h"] for r in m["levels"]], [r["torque"] for r in m["levels"]])
     ngs = [m for m in methods if m["method"].startswith("NGSolve")]
     if args.reference is not None:
         ref, ref_from = args.reference, "--reference"

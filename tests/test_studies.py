@@ -7,8 +7,17 @@ import numpy as np
 import pytest
 
 from fem_flag.scene import load_scene
-from fem_flag.studies.convergence import observed_order, richardson
+from fem_flag.studies.convergence import observed_order, richardson, richardson_graded
 from fem_flag.studies.refine import refinement_study, write_refinement
+
+
+def test_graded_richardson_recovers_a_known_ladder():
+    # v = 2 + 0.3 h^2.5 on the uneven ladder of the peer benchmark: limit and order exactly (bisection
+    # to 1e-12 of p); a ladder whose changes alternate in sign has no estimate
+    hs = [0.1, 0.07, 0.05, 0.035]
+    r = richardson_graded(hs, [2 + 0.3 * h**2.5 for h in hs])
+    assert r["order"] == pytest.approx(2.5, abs=1e-9) and r["value"] == pytest.approx(2.0, abs=1e-12)
+    assert richardson_graded(hs, [1.0, 1.1, 1.05, 1.06]) is None
 
 
 def test_observed_order_and_richardson_recover_a_known_sequence():

@@ -56,6 +56,34 @@ def richardson(values: np.ndarray, ratio: float, order: float | None = None) -> 
     return est
 
 
+def richardson_graded(hs: list[float], vals: list[float]) -> dict | None:
+    """Extrapolate the three finest levels of a ladder with any ratios h1 > h2 > h3 (unlike
+    :func:`richardson`'s one ratio) with the observed order.
+
+    Solves (v1 − v2)/(v2 − v3) = (h1^p − h2^p)/(h2^p − h3^p) for p by bisection on (0.1, 12);
+    None when the differences change sign (no asymptotic range) or no p fits.
+
+    Returns
+    -------
+    dict with ``value`` (v3 − (v2 − v3)/((h2/h3)^p − 1)), ``order`` p and the ``h`` used.
+    """
+    if len(vals) < 3:
+        return None
+    (h1, h2, h3), (v1, v2, v3) = hs[-3:], vals[-3:]
+    d1, d2 = v1 - v2, v2 - v3
+    if d1 == 0 or d2 == 0 or (d1 > 0) != (d2 > 0):
+        return None
+    f = lambda p: (h1**p - h2**p) / (h2**p - h3**p) - d1 / d2  # noqa: E731 (increasing in p)
+    lo, hi = 0.1, 12.0
+    if f(lo) > 0 or f(hi) < 0:
+        return None
+    for _ in range(100):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if f(mid) < 0 else (lo, mid)
+    p = 0.5 * (lo + hi)
+    return {"value": v3 - d2 / ((h2 / h3) ** p - 1), "order": p, "h": [h1, h2, h3]}
+
+
 def flatten_observables(obs: dict, prefix: str = "") -> dict:
     """Scalar observables only, nested dicts flattened as ``a.b``."""
     out = {}
