@@ -44,7 +44,7 @@ Stable keys (more may be added, unknown keys are errors)::
     Gd = 0.55                          # sqrt(<Q²>_0) k
     gamma = 0.05                       # η_p / η_s
     log_conformation = false           # Oldroyd-B: carry log c instead of τ
-    log_splitting = "lie" | "strang"   # its step: first- or second-order splitting
+    log_splitting = "strang" | "lie"   # its step: second-order (the default) or first-order splitting
     b = 40.0                           # FENE only, > 3
     dumbbells = 10000
     seed = 0
@@ -196,8 +196,12 @@ class MeshSpec(_Strict):
 #: off by 2e-7 at 1e-11, 5e-7 at 1e-12, 1e-5 at 1e-13, 5e-3 at 1e-16 and has the wrong sign at 1e-20.
 PENALTY_MIN = 1e-12
 
-#: Scene keys added after sweeps' run directories were keyed by :meth:`Scene.hash`, with their
-#: defaults: left out of the hash at the default (a scene that does not set them hashes as before).
+#: Scene keys added after sweeps' run directories were keyed by :meth:`Scene.hash`, each with the
+#: value every scene had before the key existed: left out of the hash at that value, so a scene
+#: that keeps it hashes as before.  That value is the key's default, except for
+#: ``polymer.log_splitting``: the log form's default became "strang" (second order) after runs were
+#: keyed with "lie", so a log-form scene that does not set it hashes anew (it is another scheme)
+#: and one that sets "lie" keeps its old run directories.
 LATER_KEYS = {("flow", "grad_div"): 0.0, ("polymer", "log_splitting"): "lie", ("flow", "body"): "penalty",
               ("mesh", "curved"): False, ("mesh", "interior_growth"): 0.0}
 
@@ -239,6 +243,13 @@ def _check_rules(section: str, values: dict) -> None:
         raise ValueError(f"{section}.{name} = {values[name]!r}: must be {rule}")
 
 
+def _default_splitting(data: dict) -> str:
+    """The default ``polymer.log_splitting`` of the table validated so far: "strang" for the
+    Oldroyd-B log form (second order; the helix's measured dt trade in README, Performance),
+    "lie" otherwise (the value scenes had before the key, so their hashes stay)."""
+    return "strang" if data.get("model") == "oldroyd-b" and data.get("log_conformation") else "lie"
+
+
 class PolymerSpec(_Strict):
     """``model = "none"`` builds no polymer; ``"oldroyd-b"`` solves the Oldroyd-B continuum
     (De, gamma; helix and rotating-spheroid scenes); ``"hookean"`` / ``"fene"`` add Brownian-dynamics
@@ -267,8 +278,9 @@ class PolymerSpec(_Strict):
     checkpoint_every: Int | None = None
     # Oldroyd-B only: carry log c (Fattal–Kupferman) instead of τ (fem_flag.polymer.oldroyd)
     log_conformation: bool = False
-    # log form only: "lie" (first order) or "strang" (second order) splitting of its step
-    log_splitting: Literal["lie", "strang"] = "lie"
+    # log form only: "strang" (second order, the default) or "lie" (first order) splitting of its
+    # step; every other scene has "lie" (the stress form and the dumbbells take no splitting)
+    log_splitting: Literal["lie", "strang"] = Field(default_factory=_default_splitting)
 
     @model_validator(mode="after")
     def _check(self):

@@ -120,7 +120,9 @@ def base_scene(p: SimpleNamespace) -> dict:
 def continuum(p: SimpleNamespace, De: float, log: bool) -> dict:
     """One Oldroyd-B run; a breakdown is a result (its time), not an error."""
     step, end = steps_for(p, De)
-    polymer = {"model": "oldroyd-b", "De": De, "gamma": p.gamma, "log_conformation": log}
+    # the first-order log step, as the measured table above was run (the default is now "strang")
+    polymer = {"model": "oldroyd-b", "De": De, "gamma": p.gamma, "log_conformation": log,
+               **({"log_splitting": "lie"} if log else {})}
     try:
         r = run(scene_from_dict({**base_scene(p), "polymer": polymer, "time": {"dt": step, "t_end": end}}),
                 cache_dir=p.cache_dir)

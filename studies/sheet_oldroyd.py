@@ -80,7 +80,9 @@ def one(p: SimpleNamespace, De: float, amp: float, log: bool) -> dict:
     if p.mesh:
         base = base.with_updates(mesh=p.mesh)
     sc = base.with_updates(geometry={"amplitude": amp},
-                           polymer={"model": "oldroyd-b", "De": De, "gamma": p.gamma, "log_conformation": log},
+                           # the first-order log step the checks and the table were measured with
+                           polymer={"model": "oldroyd-b", "De": De, "gamma": p.gamma, "log_conformation": log,
+                                    **({"log_splitting": "lie"} if log else {})},
                            time={"dt": p.dt, "t_end": max(p.t_end_min, p.t_end_per_de * De)})
     try:
         r = run(sc, cache_dir=p.cache_dir)

@@ -80,8 +80,9 @@ def test_conformation_monitor_and_breakdown():
 
 
 def _log_startup_errors(dt, gdot):
+    # the first-order Lie step, whose measured errors the test below quotes
     s = OldroydBSolver(couette_mesh(), eta_s=1.0, eta_p=1.0, lam=1.0, period=1.0, log_conformation=True,
-                       dirichlet={"bottom": [0.0, 0.0], "top": [gdot, 0.0]})
+                       log_splitting="lie", dirichlet={"bottom": [0.0, 0.0], "top": [gdot, 0.0]})
     err = []
     while s.time < 4.0 - 1e-12:
         s.step(dt)
@@ -106,13 +107,13 @@ def test_log_conformation_poiseuille_converges():
     # Fully developed Poiseuille flow (periodic channel, body force): τ_xy = η_p γ̇, τ_xx = 2λη_p γ̇²,
     # τ_yy = 0 exactly.  The τ formulation holds the linear τ_xy exactly in P1; the log formulation
     # carries log c, which is not polynomial, so its error is O(h²) (measured 0.0296 → 0.0077 on
-    # τ_xx for 8 → 16 cells across).  Observed order ≥ 1.7.
+    # τ_xx for 8 → 16 cells across, Lie step).  Observed order ≥ 1.7.
     errs = []
     for n in (8, 16):
         m = MeshTri.init_tensor(np.linspace(0, 1, n // 2 + 1), np.linspace(-1, 1, n + 1))
         m = m.with_boundaries({"bottom": lambda x: np.isclose(x[1], -1), "top": lambda x: np.isclose(x[1], 1)})
         s = OldroydBSolver(m, eta_s=0.5, eta_p=0.5, lam=1.0, period=1.0, log_conformation=True,
-                           dirichlet={"bottom": [0, 0], "top": [0, 0]},
+                           log_splitting="lie", dirichlet={"bottom": [0, 0], "top": [0, 0]},
                            body_force=lambda x: np.array([2.0 + 0 * x[0], 0 * x[0]]))
         s.run(15.0, 0.05, monitor_every=50)
         gd = -2.0 * s.sb.doflocs[1]
@@ -202,15 +203,17 @@ def test_limits_newtonian(channel):
     assert s.force("cylinder")[0] == pytest.approx(Kn, rel=1e-5)
 
 
-def test_log_conformation_holds_where_the_stress_form_breaks(channel):
+@pytest.mark.parametrize("splitting", ["lie", "strang"])
+def test_log_conformation_holds_where_the_stress_form_breaks(channel, splitting):
     # Wi = 1 on this coarse mesh: the τ form loses positive definiteness (measured at t = 1.5 with
-    # dt = 0.1) and stops with the named reason; the log form keeps c = e^ψ SPD by construction and
-    # reaches t = 3 with a finite drag (measured 133.4; this 2 k-triangle mesh is far too coarse for
-    # the stress layers at Wi = 1, which is why the τ form breaks: the number is not a benchmark value).
+    # dt = 0.1) and stops with the named reason; the log form keeps c = e^ψ SPD by construction, in
+    # either splitting, and reaches t = 3 with a finite drag (measured 133.4 with Lie; this 2 k-triangle
+    # mesh is far too coarse for the stress layers at Wi = 1, which is why the τ form breaks: the
+    # number is not a benchmark value).
     kw = dict(eta_s=0.59, eta_p=0.41, lam=1.0, dirichlet=BC)
     with pytest.raises(ViscoelasticBreakdown, match="positive definiteness"):
         OldroydBSolver(channel, **kw).run(3.0, 0.1, monitor_every=5)
-    s = OldroydBSolver(channel, log_conformation=True, **kw)
+    s = OldroydBSolver(channel, log_conformation=True, log_splitting=splitting, **kw)
     s.run(3.0, 0.1, monitor_every=5)
     assert 0 < s.monitor.min_eig[-1] < 1 and np.isfinite(s.force("cylinder")[0])
 

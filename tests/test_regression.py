@@ -29,6 +29,10 @@ different random stream of the same law, so their numbers moved by their statist
 checked with ``regression/seed_spread.py`` (six more seeds each, old and new code): every
 re-recorded observable is within 0.9 seed-to-seed standard deviations of the old one (README,
 Performance).  The other cases were not re-recorded and still pass at their tolerances.
+
+When the second-order Strang step became the log form's default, helix-oldroyd-log set
+``polymer.log_splitting = "lie"`` (the scheme it was recorded with, still bit-identical) and
+helix-oldroyd-strang, the same scene at the new default, was added, recorded from that revision.
 """
 
 from __future__ import annotations

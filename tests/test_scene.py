@@ -82,21 +82,31 @@ def test_later_keys_at_their_defaults_keep_the_hash():
     assert hashlib.sha256(json.dumps(d, sort_keys=True).encode()).hexdigest()[:16] == a.hash()
 
 
-def test_log_splitting_at_its_default_keeps_the_hash():
-    # polymer.log_splitting came after run directories were keyed: "lie" (the default, set or not)
-    # hashes as the scene did before the key existed; "strang" is a different scene
+def test_log_splitting_default_is_strang_and_lie_keeps_the_old_hash():
+    # polymer.log_splitting came after run directories were keyed, all of them first-order ("lie");
+    # the log form's default is now "strang": a log-form scene that does not set the key is the
+    # second-order scheme and hashes anew, one that sets "lie" hashes as the scene did before the
+    # key existed (its old run directories stay valid); every other scene keeps "lie" and its hash
     import hashlib
     import json
 
+    def old_hash(scene):  # the dump before the later keys existed
+        d = scene.to_dict()
+        for section, key in LATER_KEYS:
+            del d[section][key]
+        return hashlib.sha256(json.dumps(d, sort_keys=True).encode()).hexdigest()[:16]
+
     a = scene_from_dict({"geometry": HELIX, "polymer": {"model": "oldroyd-b", "De": 1.0, "log_conformation": True},
                          "time": {"dt": 0.1, "t_end": 1.0}})
-    d = a.to_dict()
-    for section, key in LATER_KEYS:  # the dump before the later keys existed
-        del d[section][key]
-    assert hashlib.sha256(json.dumps(d, sort_keys=True).encode()).hexdigest()[:16] == a.hash()
-    assert a.with_updates(polymer={"log_splitting": "lie"}).hash() == a.hash()
-    b = a.with_updates(polymer={"log_splitting": "strang"})
-    assert b.polymer.log_splitting == "strang" and b.hash() != a.hash()
+    assert a.polymer.log_splitting == "strang" and "log_splitting" not in a.polymer.model_fields_set
+    assert a.with_updates(polymer={"log_splitting": "strang"}).hash() == a.hash()
+    lie = a.with_updates(polymer={"log_splitting": "lie"})
+    assert lie.polymer.log_splitting == "lie" and lie.hash() == old_hash(lie) != a.hash()
+    # switching to the stress form resolves the default again (the key was never set)
+    stress = a.with_updates(polymer={"log_conformation": False})
+    assert stress.polymer.log_splitting == "lie" and stress.hash() == old_hash(stress)
+    dumbbells = scene_from_dict({"geometry": HELIX, "polymer": {"model": "hookean", "De": 1.0, "Gd": 0.5}})
+    assert dumbbells.polymer.log_splitting == "lie" and dumbbells.hash() == old_hash(dumbbells)
 
 
 def test_unknown_scene_name():

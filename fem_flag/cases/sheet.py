@@ -44,7 +44,7 @@ class SheetBodyMesh:
 
 
 def sheet_solver(scene, mesh, *, eta_p: float = 0.0, lam: float = 0.0, log_conformation: bool = False,
-                 log_splitting: str = "lie"):
+                 log_splitting: str | None = None):
     """The force-free swimming sheet on ``mesh`` (:func:`fem_flag.mesh.sheet.sheet_mesh`); module doc."""
     b = scene.geometry.amplitude
     return OldroydBSolver(

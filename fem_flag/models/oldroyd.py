@@ -1,8 +1,8 @@
 """The Oldroyd-B continuum (``polymer.model = 'oldroyd-b'``) on any case that offers it.
 
 η_s = 1, η_p = γ, λ = De (time unit 1/ω), from rest at t = 0, stress form (BDF2) or, with
-``polymer.log_conformation``, the log-conformation form, first order (``polymer.log_splitting =
-'lie'``, the default) or second order ('strang') in dt (:mod:`fem_flag.polymer.oldroyd`).  Every step records the case's observables and the minimum
+``polymer.log_conformation``, the log-conformation form, second order (``polymer.log_splitting =
+'strang'``, the default) or first order ('lie') in dt (:mod:`fem_flag.polymer.oldroyd`).  Every step records the case's observables and the minimum
 conformation eigenvalue; the quasi-steady means over the second half of the run
 (:func:`fem_flag.stats.quasi_steady`) become the observables, with the ratios to the Newtonian
 reference of the same mesh.  Loss of positive definiteness (or a diverging log) stops the run
@@ -38,7 +38,7 @@ def oldroyd_meta(scene, case) -> dict:
     ps = scene.polymer
     params = {"De": float(ps.De), "gamma": float(ps.gamma), "log_conformation": bool(ps.log_conformation),
               "dt": float(scene.time.dt)}
-    if ps.log_splitting != "lie":  # recorded only off its default: earlier checkpoints' meta still matches
+    if ps.log_splitting != "lie":  # recorded only off "lie": checkpoints from before the key still match
         params["log_splitting"] = ps.log_splitting
     return {"model": OldroydModel.name, "case": case.kind, "params": params}
 

@@ -89,7 +89,8 @@ use a dt that has been shown small enough (time-step study) rather than the
 large pseudo-time steps :meth:`steady` takes by default.  A ψ eigenvalue
 beyond ``LOG_EIG_MAX`` stops the run ('log-conformation diverged').
 
-``log_splitting='strang'`` takes a second-order step instead (Strang)::
+``log_splitting='strang'``, the log form's default, takes a second-order step instead (Strang;
+``'lie'`` keeps the first-order step above)::
 
     u*  = uⁿ + (uⁿ − uⁿ⁻¹)/2,  G* = 2Gⁿ − Gⁿ⁻¹     (extrapolated to t_{n+1/2} and t_{n+1})
     1. half local step dt/2 with ∇u* (the same kernel), SUPG-weighted projection Π onto P1

@@ -96,10 +96,10 @@ class OldroydBSolver:
         Carry ψ = log c instead of τ (Fattal & Kupferman 2004; scheme in the
         module docstring): c = exp ψ is positive definite by construction.
         Needs lam > 0, eta_p > 0 and order = 1 (the log form's order is ``log_splitting``'s).
-    log_splitting : 'lie' or 'strang'
-        Log form only: 'lie' (default) is the first-order Lie step; 'strang' the second-order
-        Strang step (half local, Crank–Nicolson advection, half local, velocity and G
-        extrapolated; module docstring).
+    log_splitting : 'strang', 'lie' or None
+        Log form only: 'strang' (the log form's default, None) is the second-order Strang step
+        (half local, Crank–Nicolson advection, half local, velocity and G extrapolated; module
+        docstring); 'lie' the first-order Lie step.  None is 'lie' for the stress form.
     alpha : float, optional
         DEVSS-G parameter (default η_p).
     order : 1 or 2
@@ -169,8 +169,10 @@ class OldroydBSolver:
         advection_drift=None,
         force_free_boundaries=None,
         force_free_axis: int = 0,
-        log_splitting: str = "lie",
+        log_splitting: str | None = None,
     ):
+        if log_splitting is None:
+            log_splitting = "strang" if log_conformation else "lie"
         _check_parameters(eta_s, eta_p, lam, log_conformation, order, stress_degree, natural_bc, stress_solver,
                           log_splitting)
         t0 = time.perf_counter()
