@@ -5,10 +5,11 @@ Data: every helix and spheroid mesh in the mesh cache and every mesh of the spee
 rows (cells against the size-field integral I; the rows record their cells), and timed runs made here, one after the other in this process: a Newtonian ladder (the default
 helix and the rotating spheroid over h_body, the coarse helix; unknowns, assembly, factor and
 solve times; its meshes join the cache) and short runs on the coarse helix (Oldroyd-B steps in
-both forms, dumbbell steps at two ensemble sizes).  ``--rows`` fits the times to the studies'
+both forms, the log form in both splittings, dumbbell steps at two ensemble sizes).  ``--rows`` fits the times to the studies'
 rows instead (more sizes, but timed while the studies ran, on whatever else the machine was doing)::
 
     python benchmarks/plan_fit.py [--cache meshes] [--studies studies/results/tradeoff] [--rows]
+    python benchmarks/plan_fit.py --steps-only     # only the coarse-helix step times (a few minutes)
 
 Run it on an otherwise idle machine (``uptime``'s load average is recorded with the fit).
 
@@ -202,12 +203,14 @@ def fit_steps() -> dict:
     """Seconds per step: Oldroyd-B per unknown for each form; dumbbells a per-unknown part (the
     back-solves, the load assembly) plus a part per dumbbell, from two ensemble sizes."""
     out = {}
-    for log in (False, True):
-        s, mi = timed_step({"polymer": {"model": "oldroyd-b", "De": 1.0, "gamma": 0.05, "log_conformation": log},
+    forms = {"stress": {"log_conformation": False}, "log": {"log_conformation": True, "log_splitting": "lie"},
+             "log_strang": {"log_conformation": True, "log_splitting": "strang"}}
+    for form, keys in forms.items():
+        s, mi = timed_step({"polymer": {"model": "oldroyd-b", "De": 1.0, "gamma": 0.05, **keys},
                             "time": {"dt": 0.05}})
         n = mi["velocity_dofs"] + mi["pressure_dofs"]
-        out["log" if log else "stress"] = s / n
-        print(f"Oldroyd-B {'log' if log else 'stress'} form: {s:.3f} s per step at {n} unknowns")
+        out[form] = s / n
+        print(f"Oldroyd-B {form} form: {s:.3f} s per step at {n} unknowns")
     sizes, steps = (5000, 20000), []
     for nd in sizes:
         s, mi = timed_step({"polymer": {"model": "hookean", "De": 1.0, "Gd": 0.55, "gamma": 0.05, "dumbbells": nd},
@@ -217,7 +220,8 @@ def fit_steps() -> dict:
         print(f"dumbbells {nd}: {s:.3f} s per step at {n} unknowns")
     slope = max((steps[1] - steps[0]) / (sizes[1] - sizes[0]), 0.0)
     fixed = steps[0] - slope * sizes[0]
-    return {"oldroyd_step": {"per_dof_stress": out["stress"], "per_dof_log": out["log"]},
+    return {"oldroyd_step": {"per_dof_stress": out["stress"], "per_dof_log": out["log"],
+                             "per_dof_log_strang": out["log_strang"]},
             "dumbbell_step": {"per_dumbbell": slope, "per_dof": fixed / n,
                               "note": "two back-solves (self-exclusion) and one load assembly per step at the measured size"}}
 
@@ -228,8 +232,20 @@ def main() -> None:
     ap.add_argument("--studies", default=str(ROOT / "studies" / "results" / "tradeoff"),
                     help="trade-off studies whose rows' meshes join the cells fit")
     ap.add_argument("--rows", action="store_true", help="fit the times to the studies' rows instead of timing here")
+    ap.add_argument("--steps-only", action="store_true",
+                    help="time only the coarse-helix steps and replace those entries of the fit file")
     a = ap.parse_args()
     t0, load0 = time.perf_counter(), load_average()
+    path = ROOT / "fem_flag" / "data" / "plan_fits.json"
+    if a.steps_only:
+        out = json.loads(path.read_text())
+        out.update(fit_steps())
+        out["steps_fitted_with"] = {"script": "benchmarks/plan_fit.py --steps-only", "git_revision": git_revision(),
+                                    "load_average": [load0, load_average()], "date": time.strftime("%Y-%m-%d"),
+                                    "seconds": round(time.perf_counter() - t0, 1)}
+        path.write_text(json.dumps(out, indent=2) + "\n")
+        print(f"written {path} (step entries)")
+        return
     rows = read_rows(Path(a.studies)) if a.rows else time_ladder()
     kinds = fit_cells(Path(a.cache), Path(a.studies))
     times = fit_dofs_and_times(rows, kinds)
@@ -239,7 +255,6 @@ def main() -> None:
                            "times_from": a.rows and "trade-off rows" or "the Newtonian ladder timed here",
                            "load_average": [load0, load_average()],
                            "date": time.strftime("%Y-%m-%d"), "seconds": round(time.perf_counter() - t0, 1)}}
-    path = ROOT / "fem_flag" / "data" / "plan_fits.json"
     path.write_text(json.dumps(out, indent=2) + "\n")
     print(f"written {path}")
 

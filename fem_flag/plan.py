@@ -182,7 +182,10 @@ def plan(scene: Scene) -> Plan:
     steps = _steps(scene)
     model, notes = scene.polymer.model, []
     if model == "oldroyd-b":
-        step_s = f["oldroyd_step"]["per_dof_log" if scene.polymer.log_conformation else "per_dof_stress"] * n
+        ps, fo = scene.polymer, f["oldroyd_step"]
+        key = ("per_dof_log_strang" if ps.log_splitting == "strang" else "per_dof_log") if ps.log_conformation \
+            else "per_dof_stress"
+        step_s = fo[key] * n
     elif model in ("hookean", "fene"):
         p = scene.polymer
         loads = 2 if p.self_exclusion else 1

@@ -177,3 +177,19 @@ def test_plan_command_prints_the_estimates(capsys):
     assert main(["plan", str(COARSE), "--set", "polymer.model=hookean", "--set", "polymer.De=1",
                  "--set", "polymer.Gd=0.5", "--set", "time.dt=0.02", "--set", "time.t_end=1"]) == 0
     assert "50 steps" in capsys.readouterr().out
+
+
+def test_plan_times_the_log_step_of_its_splitting():
+    # the step time per unknown is fitted per form and, for the log form, per splitting
+    # (benchmarks/plan_fit.py --steps-only): the plan of a log-form scene takes its own splitting's
+    from fem_flag.plan import fits
+
+    fo = fits()["oldroyd_step"]
+    base = scene_from_dict({"geometry": {"kind": "helix", "filament_radius": 0.2, "lateral_size": 6.0},
+                            "mesh": {"h_body": 0.1, "h_far": 1.0},
+                            "polymer": {"model": "oldroyd-b", "De": 1.0, "log_conformation": True},
+                            "time": {"dt": 0.05, "t_end": 1.0}})
+    for splitting, key in (("strang", "per_dof_log_strang"), ("lie", "per_dof_log")):
+        p = plan(base.with_updates(polymer={"log_splitting": splitting}))
+        assert p.step_s == pytest.approx(fo[key] * p.unknowns)
+    assert plan(base).step_s == plan(base.with_updates(polymer={"log_splitting": "strang"})).step_s  # the default
