@@ -65,6 +65,20 @@ def test_committed_coarse_helix_table_converges_and_its_front_is_non_dominated()
                        for r in table["rows"] if "errors" in r)
 
 
+def test_a_rerun_of_a_committed_front_finds_every_row():
+    # rows are files named by Scene.hash (keys added later are left out at their pre-key values):
+    # the Oldroyd-B front, rerun in full after the log form's default changed, is found row for row
+    # by the current configurations, so a rerun runs nothing (a key added to the scene without an
+    # entry in LATER_KEYS would make it rerun them all, as output.fields_every did to the fronts
+    # whose rows predate it)
+    from fem_flag.studies.tradeoff import _key
+
+    base = load_scene(ROOT / "studies" / "scenes" / "helix-coarse-oldroyd.toml")
+    rows = ROOT / "studies" / "results" / "tradeoff" / "helix-coarse-oldroyd" / "rows"
+    missing = [c.label for c in configurations(base) if not (rows / f"{_key(c.scene(base))}.json").exists()]
+    assert not missing, missing
+
+
 # ---------------------------------------------------------------- presets
 
 def test_preset_fills_unset_keys_relative_to_the_body_and_explicit_keys_win():

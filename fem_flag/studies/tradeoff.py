@@ -42,7 +42,6 @@ Time is the wall time of the run with the mesh already cached (meshing is report
 from __future__ import annotations
 
 import csv
-import hashlib
 import json
 import logging
 import math
@@ -165,7 +164,9 @@ def _measure(scene_dict: dict, cache_dir) -> dict:
 
 
 def _key(scene: Scene) -> str:
-    return hashlib.sha256(json.dumps(scene.to_dict(), sort_keys=True).encode()).hexdigest()[:16]
+    """A row's file name: :meth:`Scene.hash`, which leaves out keys added later while they keep the
+    value scenes had before them, so rows written before such a key are still found by a rerun."""
+    return scene.hash()
 
 
 def tradeoff_study(scene: Scene, out: Path, budget: float | None = None, cache_dir=None,
