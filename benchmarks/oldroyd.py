@@ -69,7 +69,9 @@ def case_helix(steps, log):
 
     form = "log-conformation" if log else "stress (BDF2)"
     sc = fem_flag.load_scene("helix-newtonian").with_updates(
-        polymer={"model": "oldroyd-b", "De": 1.0, "log_conformation": log}, time={"dt": 0.05, "t_end": 0.05 * steps})
+        # the Lie step the README's table was measured with (the log form's default is now Strang)
+        polymer={"model": "oldroyd-b", "De": 1.0, "log_conformation": log, **({"log_splitting": "lie"} if log else {})},
+        time={"dt": 0.05, "t_end": 0.05 * steps})
     t0 = time.perf_counter()
     r = fem_flag.run(sc)
     wall = time.perf_counter() - t0
@@ -93,7 +95,9 @@ def helix_to_quasi_steady(t_end=4.0, dt=0.025):
     import fem_flag
 
     sc = fem_flag.load_scene("helix-newtonian").with_updates(
-        polymer={"model": "oldroyd-b", "De": 1.0, "log_conformation": True}, time={"dt": dt, "t_end": t_end})
+        # the Lie step the README's 326 s was measured with (Strang, the default now, needs dt 0.1)
+        polymer={"model": "oldroyd-b", "De": 1.0, "log_conformation": True, "log_splitting": "lie"},
+        time={"dt": dt, "t_end": t_end})
     t0 = time.perf_counter()
     r = fem_flag.run(sc)
     wall = time.perf_counter() - t0

@@ -9,7 +9,7 @@ both forms, the log form in both splittings, dumbbell steps at two ensemble size
 rows instead (more sizes, but timed while the studies ran, on whatever else the machine was doing)::
 
     python benchmarks/plan_fit.py [--cache meshes] [--studies studies/results/tradeoff] [--rows]
-    python benchmarks/plan_fit.py --steps-only     # only the coarse-helix step times (a few minutes)
+    python benchmarks/plan_fit.py --steps-only     # only the Oldroyd-B step times (a few minutes)
 
 Run it on an otherwise idle machine (``uptime``'s load average is recorded with the fit).
 
@@ -200,8 +200,14 @@ def timed_step(over: dict) -> tuple[float, dict]:
 
 
 def fit_steps() -> dict:
-    """Seconds per step: Oldroyd-B per unknown for each form; dumbbells a per-unknown part (the
-    back-solves, the load assembly) plus a part per dumbbell, from two ensemble sizes."""
+    """Seconds per step: Oldroyd-B per unknown for each form (:func:`fit_oldroyd_steps`); dumbbells
+    a per-unknown part (the back-solves, the load assembly) plus a part per dumbbell, from two
+    ensemble sizes."""
+    return {**fit_oldroyd_steps(), **fit_dumbbell_steps()}
+
+
+def fit_oldroyd_steps() -> dict:
+    """Seconds per Oldroyd-B step per unknown: the stress form and the log form in both splittings."""
     out = {}
     forms = {"stress": {"log_conformation": False}, "log": {"log_conformation": True, "log_splitting": "lie"},
              "log_strang": {"log_conformation": True, "log_splitting": "strang"}}
@@ -211,6 +217,12 @@ def fit_steps() -> dict:
         n = mi["velocity_dofs"] + mi["pressure_dofs"]
         out[form] = s / n
         print(f"Oldroyd-B {form} form: {s:.3f} s per step at {n} unknowns")
+    return {"oldroyd_step": {"per_dof_stress": out["stress"], "per_dof_log": out["log"],
+                             "per_dof_log_strang": out["log_strang"]}}
+
+
+def fit_dumbbell_steps() -> dict:
+    """Seconds per dumbbell step: a per-unknown part and a part per dumbbell (two ensemble sizes)."""
     sizes, steps = (5000, 20000), []
     for nd in sizes:
         s, mi = timed_step({"polymer": {"model": "hookean", "De": 1.0, "Gd": 0.55, "gamma": 0.05, "dumbbells": nd},
@@ -220,9 +232,7 @@ def fit_steps() -> dict:
         print(f"dumbbells {nd}: {s:.3f} s per step at {n} unknowns")
     slope = max((steps[1] - steps[0]) / (sizes[1] - sizes[0]), 0.0)
     fixed = steps[0] - slope * sizes[0]
-    return {"oldroyd_step": {"per_dof_stress": out["stress"], "per_dof_log": out["log"],
-                             "per_dof_log_strang": out["log_strang"]},
-            "dumbbell_step": {"per_dumbbell": slope, "per_dof": fixed / n,
+    return {"dumbbell_step": {"per_dumbbell": slope, "per_dof": fixed / n,
                               "note": "two back-solves (self-exclusion) and one load assembly per step at the measured size"}}
 
 
@@ -233,13 +243,13 @@ def main() -> None:
                     help="trade-off studies whose rows' meshes join the cells fit")
     ap.add_argument("--rows", action="store_true", help="fit the times to the studies' rows instead of timing here")
     ap.add_argument("--steps-only", action="store_true",
-                    help="time only the coarse-helix steps and replace those entries of the fit file")
+                    help="time only the coarse-helix Oldroyd-B steps and replace those entries of the fit file")
     a = ap.parse_args()
     t0, load0 = time.perf_counter(), load_average()
     path = ROOT / "fem_flag" / "data" / "plan_fits.json"
     if a.steps_only:
         out = json.loads(path.read_text())
-        out.update(fit_steps())
+        out.update(fit_oldroyd_steps())
         out["steps_fitted_with"] = {"script": "benchmarks/plan_fit.py --steps-only", "git_revision": git_revision(),
                                     "load_average": [load0, load_average()], "date": time.strftime("%Y-%m-%d"),
                                     "seconds": round(time.perf_counter() - t0, 1)}

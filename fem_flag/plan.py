@@ -16,7 +16,7 @@ How each number is estimated:
 - **factor memory**: :func:`fem_flag.fem.resources.estimate_factor_memory` (a fit to PARDISO);
 - **factor time** t = c n^p (and assembly, back-solve likewise), fitted to the runs of the
   speed–accuracy studies; the **time per step** of an unsteady model (Oldroyd-B: a cost per
-  unknown for each form; dumbbells: a cost per unknown for the back-solves and the load plus a
+  unknown for each form and, for the log form, each splitting; dumbbells: a cost per unknown for the back-solves and the load plus a
   cost per dumbbell) from short timed runs on the coarse helix.
 
 The fitted constants live in ``fem_flag/data/plan_fits.json`` with the data they were fitted to

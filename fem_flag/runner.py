@@ -98,7 +98,7 @@ def read_resume(out: Path, scene: Scene) -> dict:
     stored = ck["meta"].get("scene")
     if stored is None:
         raise OutputError(f"--resume: {path} records no scene: it was not written by fem-flag run")
-    for (section, key), default in LATER_KEYS.items():  # written before the key existed: its default
+    for (section, key), default in LATER_KEYS.items():  # written before the key existed: its value then
         if isinstance(stored.get(section), dict):
             stored[section].setdefault(key, default)
     diff = [d for d in _differences(stored, scene.to_dict())

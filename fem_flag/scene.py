@@ -550,7 +550,8 @@ class Scene(_Strict):
 
     def hash(self) -> str:
         """Stable 16-hex-digit hash of the scene content.  Keys added after the first run directories
-        (:data:`LATER_KEYS`) are left out while at their defaults, so those directories keep their keys."""
+        (:data:`LATER_KEYS`) are left out while they hold the value every scene had before the key
+        existed, so those directories keep their keys."""
         d = self.to_dict()
         for (section, key), default in LATER_KEYS.items():
             if isinstance(d.get(section), dict) and d[section].get(key) == default:

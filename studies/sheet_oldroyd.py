@@ -16,7 +16,7 @@ the amplitude at De = 1 shows the O(ε²) departure from the law.
 Checks: at ε = 0.1 the stress form is within 1 % of Lauga's law (ε² = 1 % is the size of the
 neglected terms) and the log form within 2.5 % with the Lie step (its first-order splitting error at
 dt = 0.05, measured: +0.09 % at De 0.25 up to +2.0 % at De 2, against +0.04 % to +0.6 % for the
-stress form) and within 1 %, as the stress form, with the Strang step (measured within 4e-5 of the
+stress form) and within 1 %, as the stress form, with the Strang step (measured within 3e-5 of the
 stress form; this bound was set after that run); the stress form's departure |U/U_N − law| grows with ε.
 
 Measured (dt 0.05, h_body 0.04): U/U_N stress / log / law = 0.97101 / 0.97151 / 0.97059 (De 0.25),

@@ -98,6 +98,7 @@ def _read(path: Path, step: int) -> dict:
 # ------------------------------------------------------------------------------ resume = uninterrupted
 @pytest.mark.parametrize("name, time, k", [
     ("helix-oldroyd-log", {}, 2),                    # 5 steps, resumed after 2
+    ("helix-oldroyd-strang", {}, 2),                 # the same with the Strang step's history (u, G, dt)
     ("helix-oldroyd-stress", {"t_end": 0.15}, 2),    # 3 steps: BDF1, BDF2 (new LU), BDF2 by GMRES
 ])
 def test_helix_resumes_bit_identically(meshes, tmp_path, name, time, k):

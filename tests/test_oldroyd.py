@@ -131,6 +131,9 @@ def test_log_conformation_arguments():
         OldroydBSolver(couette_mesh(2), eta_s=1, eta_p=1, lam=1, log_conformation=True, log_splitting="marchuk")
     with pytest.raises(ValueError, match="needs log_conformation=True"):
         OldroydBSolver(couette_mesh(2), eta_s=1, eta_p=1, lam=1, log_splitting="strang")
+    # unset, the splitting is the log form's default, Strang, and "lie" (none) for the stress form
+    assert OldroydBSolver(couette_mesh(2), eta_s=1, eta_p=1, lam=1, log_conformation=True).log_splitting == "strang"
+    assert OldroydBSolver(couette_mesh(2), eta_s=1, eta_p=1, lam=1).log_splitting == "lie"
 
 
 def _cavity_log(dt, splitting, n=8, t_end=1.0):

@@ -65,16 +65,28 @@ def test_committed_coarse_helix_table_converges_and_its_front_is_non_dominated()
                        for r in table["rows"] if "errors" in r)
 
 
-def test_a_rerun_of_a_committed_front_finds_every_row():
+def test_an_oldroyd_front_with_the_splitting_set_still_varies_both_forms():
+    # a log-form base that writes its splitting out: its stress-form configurations take none
+    base = load_scene(COARSE).with_updates(polymer={"model": "oldroyd-b", "De": 1.0, "log_conformation": True,
+                                                    "log_splitting": "strang"}, time={"dt": 0.05, "t_end": 1.0})
+    knobs = [c.knob for c in configurations(base)]
+    assert knobs.count("dt (log)") == 3 and knobs.count("dt (stress)") == 3, knobs
+    for c in configurations(base):
+        sc = c.scene(base)
+        assert sc.polymer.log_splitting == ("strang" if sc.polymer.log_conformation else "lie")
+
+
+@pytest.mark.parametrize("front", ["helix-coarse-oldroyd", "helix-coarse-hookean-t40"])
+def test_a_rerun_of_a_committed_front_finds_every_row(front):
     # rows are files named by Scene.hash (keys added later are left out at their pre-key values):
-    # the Oldroyd-B front, rerun in full after the log form's default changed, is found row for row
-    # by the current configurations, so a rerun runs nothing (a key added to the scene without an
-    # entry in LATER_KEYS would make it rerun them all, as output.fields_every did to the fronts
-    # whose rows predate it)
+    # these fronts (the Oldroyd-B one rerun in full after the log form's default changed) are found
+    # row for row by the current configurations, so a rerun runs nothing (a key added to the scene
+    # without an entry in LATER_KEYS would make it rerun them all, as output.fields_every did to the
+    # fronts whose rows predate it)
     from fem_flag.studies.tradeoff import _key
 
-    base = load_scene(ROOT / "studies" / "scenes" / "helix-coarse-oldroyd.toml")
-    rows = ROOT / "studies" / "results" / "tradeoff" / "helix-coarse-oldroyd" / "rows"
+    base = load_scene(ROOT / "studies" / "scenes" / f"{front}.toml")
+    rows = ROOT / "studies" / "results" / "tradeoff" / front / "rows"
     missing = [c.label for c in configurations(base) if not (rows / f"{_key(c.scene(base))}.json").exists()]
     assert not missing, missing
 

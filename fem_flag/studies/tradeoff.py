@@ -134,6 +134,8 @@ def _candidates(scene: Scene) -> list[Config]:
         for form in (log, not log):
             for f in (4.0, 2.0, 1.0):  # the scene's dt is the finest: choose it small
                 upd = (("time", "dt", dt * f), ("polymer", "log_conformation", form))
+                if not form:  # a base that sets the log form's splitting: the stress form takes none
+                    upd += (("polymer", "log_splitting", "lie"),)
                 cfgs.append(Config(f"dt ({'log' if form else 'stress'})",
                                    f"{'log' if form else 'stress'} dt={dt * f:g}", upd))
         return cfgs

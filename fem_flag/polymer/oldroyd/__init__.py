@@ -64,8 +64,9 @@ Log-conformation (``log_conformation=True``)
 Fattal & Kupferman (2004) carry ψ = log c, c = I + λτ/η_p, so that c = e^ψ
 stays positive definite whatever the discretisation does; the loss of
 positive definiteness of c in the τ formulation is how advection of steep
-exponential stress layers breaks down at high De.  Here one step is a Lie
-splitting of the constitutive equation into its local part and advection::
+exponential stress layers breaks down at high De.  With ``log_splitting='lie'`` one step is a
+Lie splitting of the constitutive equation into its local part and advection (the default,
+'strang', arranges the same parts symmetrically: below)::
 
     1. local:     c* advances dc/dt = ∇uⁿ c + c ∇uⁿᵀ + (I − c)/λ over dt from
                   cⁿ = exp ψⁿ at every quadrature point (∇uⁿ of the P2 velocity,
@@ -83,7 +84,7 @@ rotation, stretch and the c⁻¹-weighted part, but implicitly-congruently rathe
 than by their explicit update of ψ, so the stiff relaxation term e^{−ψ}/λ of
 small eigenvalues sets no step limit.  Doing it at the quadrature points and
 letting the advection solve project ψ* back onto P1 avoids a nodal value of the
-projected gradient (poor at walls).  The splitting is first order in dt and,
+projected gradient (poor at walls).  The Lie splitting is first order in dt and,
 unlike the τ scheme, its steady state carries an O(dt) splitting error:
 use a dt that has been shown small enough (time-step study) rather than the
 large pseudo-time steps :meth:`steady` takes by default.  A ψ eigenvalue
