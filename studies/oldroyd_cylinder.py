@@ -26,6 +26,10 @@ Measured (h = 0.1, 3263 cells, Wi = 0.7, dt 0.04/0.02/0.01): Lie order 1.08, wit
 dt ≤ 0.011; Strang errors 7× smaller (5.9e-4, 3.1e-4, 1.6e-4) but order 0.94 (0.95 with 0.02/0.01/
 0.005), so its order check (2 ± 0.5) fails there.  The order grows with refinement (K at t = 2,
 dt 0.02/0.01/0.005: 1.27 at h = 0.1, 1.92 at h = 0.05), as an O(dt·h^q) term would (not proven).
+Wi = 0.7 with ``--log --log-splitting strang`` (dt 0.02, t = 10 λ): K = 119.821 at h = 0.05 (8591
+cells) and 118.237 at h = 0.025 (32,027 cells; 118.265 at t = 20 λ), min eig(c) > 0 throughout (at
+h = 0.025 0.18 at its lowest, 0.35 at the end) — positive definite, but +0.8 % from the published
+117.32 at the finest level.
 
 From a test or a notebook: ``main(**SMALL)`` runs the same cells on one coarse level.
 """
