@@ -97,7 +97,7 @@ def _read(path: Path, step: int) -> dict:
 
 # ------------------------------------------------------------------------------ resume = uninterrupted
 @pytest.mark.parametrize("name, time, k", [
-    ("helix-oldroyd-log", {}, 2),                    # 5 steps, resumed after 2
+    pytest.param("helix-oldroyd-log", {}, 2, marks=pytest.mark.slow),  # 5 Lie steps, resumed after 2
     ("helix-oldroyd-strang", {}, 2),                 # the same with the Strang step's history (u, G, dt)
     ("helix-oldroyd-stress", {"t_end": 0.15}, 2),    # 3 steps: BDF1, BDF2 (new LU), BDF2 by GMRES
 ])

@@ -31,7 +31,8 @@ re-recorded observable is within 0.9 seed-to-seed standard deviations of the old
 Performance).  The other cases were not re-recorded and still pass at their tolerances.
 
 When the second-order Strang step became the log form's default, helix-oldroyd-log set
-``polymer.log_splitting = "lie"`` (the scheme it was recorded with, still bit-identical) and
+``polymer.log_splitting = "lie"`` (the scheme it was recorded with, still bit-identical; it moved to
+the slow selection, as did its checkpoint-resume test, to keep the default one within its time) and
 helix-oldroyd-strang, the same scene at the new default, was added, recorded from that revision.
 """
 

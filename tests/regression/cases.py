@@ -65,10 +65,11 @@ CASES: dict[str, tuple[str | dict, dict, bool]] = {
     # Oldroyd-B, both forms, a few steps
     "helix-oldroyd-stress": (COARSE_HELIX, {"polymer": {"model": "oldroyd-b", "De": 0.5, "gamma": 0.05},
                                             "time": {"dt": 0.05, "t_end": 0.25}}, False),
-    # the log form's first-order step (the default before "strang"; recorded with the key unset)
+    # the log form's first-order step (the default before "strang"; recorded with the key unset;
+    # slow: the default selection keeps the default step's case)
     "helix-oldroyd-log": (COARSE_HELIX, {"polymer": {"model": "oldroyd-b", "De": 1.0, "gamma": 0.05,
                                                      "log_conformation": True, "log_splitting": "lie"},
-                                         "time": {"dt": 0.05, "t_end": 0.25}}, False),
+                                         "time": {"dt": 0.05, "t_end": 0.25}}, True),
     # the log form's default, the second-order Strang step (recorded when it became the default)
     "helix-oldroyd-strang": (COARSE_HELIX, {"polymer": {"model": "oldroyd-b", "De": 1.0, "gamma": 0.05,
                                                         "log_conformation": True},
